@@ -1,0 +1,60 @@
+// Scene-token files (.dtt, docs/formats.md "Scene-token file (.dtt)"): a 64-byte
+// little-endian header followed by grid_h·grid_w·channels values, row-major [i][j][c].
+// The same header is used by the shared-memory sink, hence encode/decode below.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "runtime/core/status.h"
+#include "runtime/core/tensor.h"
+
+namespace dtrt {
+
+constexpr uint32_t kTokenFileVersion = 1;
+constexpr uint32_t kTokenHeaderBytes = 64;
+
+struct TokenFileHeader {
+  char magic[8] = {'D', 'T', 'T', 'O', 'K', 'E', 'N', '\0'};  // "DTTOKEN\0"
+  uint32_t version = kTokenFileVersion;
+  uint32_t header_bytes = kTokenHeaderBytes;
+  uint64_t frame_id = 0;
+  uint64_t capture_timestamp_ns = 0;
+  uint32_t camera_valid = 0;  // bit c set: camera c delivered this frame (c < kMaxCams)
+  uint32_t dtype = static_cast<uint32_t>(DType::kF32);  // dtrt::DType: F32, BF16 or I8
+  float scale = 1.0f;         // value = stored · scale for I8; exactly 1.0 for F32 / BF16
+  uint32_t grid_h = 32, grid_w = 32;
+  uint32_t channels = 0;      // C, the token width (c_tok)
+  uint32_t reserved[2] = {0, 0};  // must be zero
+};
+static_assert(sizeof(TokenFileHeader) == 64, "TokenFileHeader is a file format");
+
+// Bytes of the payload the header describes (grid_h·grid_w·channels·dtype size), or 0 if
+// the header is invalid.
+size_t token_payload_bytes(const TokenFileHeader& h);
+
+// Every field: magic, version, header_bytes, dtype (F32/BF16/I8), scale, grid 32×32,
+// channels in [1, 65536], camera_valid bits below kMaxCams, reserved zero. kBadModelFile
+// or kUnsupported (dtype) with a message naming the field.
+Status validate_token_header(const TokenFileHeader& h);
+
+// Explicit little-endian (de)serialisation of the 64 header bytes.
+void encode_token_header(const TokenFileHeader& h, uint8_t out[64]);
+// Decodes and validates; `size` is the number of bytes available at `bytes`.
+Status decode_token_header(const uint8_t* bytes, size_t size, TokenFileHeader* out);
+
+// Validates the header and writes header + token_payload_bytes(header) bytes of `data`.
+// The file is written to "<path>.tmp" and renamed, so a reader never sees half a file.
+Status write_token_file(const std::string& path, const TokenFileHeader& header, const void* data);
+
+// Parses a whole .dtt image in memory: header valid and the size exactly header + payload.
+// expect_channels != 0 additionally requires that channel count (e.g. the model's c_tok).
+// `data` may be null to check the header only.
+Status parse_token_file(const uint8_t* bytes, size_t size, TokenFileHeader* header,
+                        std::vector<uint8_t>* data, uint32_t expect_channels = 0);
+// Reads and parses a file (kIoError if it cannot be read).
+Status read_token_file(const std::string& path, TokenFileHeader* header, std::vector<uint8_t>* data,
+                       uint32_t expect_channels = 0);
+
+}  // namespace dtrt

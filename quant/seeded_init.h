@@ -1,0 +1,31 @@
+// Deterministic weights for any preset, for tests and demos (no weights can be
+// downloaded here). Scaled so that activations stay in a realistic range through all
+// layers; see docs/model.md "Seeded weights" for the rules.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "runtime/core/config.h"
+
+namespace dtrt {
+
+struct NamedTensor {
+  std::string name;
+  std::vector<int64_t> shape;
+  std::vector<float> data;
+};
+
+// Every weight the config needs (bind_tokenizer_weights order), seeded.
+std::vector<NamedTensor> make_seeded_weights(const ModelConfig& cfg, uint64_t seed);
+
+// The weight list alone (names and shapes), e.g. for docs and dt-quant checks.
+std::vector<NamedTensor> list_weights(const ModelConfig& cfg);
+
+// splitmix64: the same stream on every platform and library.
+struct SplitMix64 {
+  uint64_t state;
+  uint64_t next();
+  float uniform(float lo, float hi);  // [lo, hi)
+};
+
+}  // namespace dtrt

@@ -1,0 +1,112 @@
+#include "runtime/core/config.h"
+
+#include <cmath>
+#include <cstring>
+
+namespace dtrt {
+
+namespace {
+
+void fill_common(ModelConfig* c) {
+  std::memset(c, 0, sizeof *c);
+  c->n_cams = 6;
+  c->vit_patch = 16;
+  c->sa_heads = 8;
+  c->sa_points = 4;
+  c->ca_heads = 8;
+  c->ca_levels = kFpnLevels;
+  c->ca_points = 8;
+  c->z_anchors = 4;
+  c->pos_freqs = 8;
+  const float pc[6] = {-51.2f, -51.2f, -5.0f, 51.2f, 51.2f, 3.0f};
+  std::memcpy(c->pc_range, pc, sizeof pc);
+}
+
+void set_vit(ModelConfig* c, uint32_t dim, uint32_t depth, uint32_t heads) {
+  c->vit_dim = dim;
+  c->vit_depth = depth;
+  c->vit_heads = heads;
+  c->vit_mlp = 4 * dim;
+  c->vit_out_idx[0] = depth / 3 - 1;
+  c->vit_out_idx[1] = 2 * depth / 3 - 1;
+  c->vit_out_idx[2] = depth - 1;
+}
+
+}  // namespace
+
+bool preset_config(const char* name, ModelConfig* c) {
+  fill_common(c);
+  if (std::strcmp(name, "tiny") == 0) {
+    c->img_h = 64, c->img_w = 176;
+    set_vit(c, 64, 4, 2);
+    c->c_bev = 64, c->bev_h = 64, c->bev_w = 64, c->enc_layers = 1;
+    c->tok_patch = 2, c->c_tok = 128;
+    c->dec_blocks = 2, c->dec_dim = 128, c->dec_heads = 4;
+  } else if (std::strcmp(name, "ecu") == 0) {
+    c->img_h = 256, c->img_w = 704;
+    set_vit(c, 384, 12, 6);
+    c->c_bev = 256, c->bev_h = 128, c->bev_w = 128, c->enc_layers = 3;
+    c->tok_patch = 4, c->c_tok = 384;
+    c->dec_blocks = 4, c->dec_dim = 384, c->dec_heads = 6;
+  } else if (std::strcmp(name, "paper") == 0) {
+    c->img_h = 256, c->img_w = 704;
+    set_vit(c, 768, 12, 12);
+    c->c_bev = 256, c->bev_h = 128, c->bev_w = 128, c->enc_layers = 6;
+    c->tok_patch = 4, c->c_tok = 768;
+    c->dec_blocks = 12, c->dec_dim = 768, c->dec_heads = 12;
+  } else {
+    return false;
+  }
+  c->ffn_dim = 2 * c->c_bev;
+  std::strncpy(c->preset, name, sizeof c->preset - 1);
+  return true;
+}
+
+void fpn_level_shape(const ModelConfig& c, uint32_t level, uint32_t* h, uint32_t* w) {
+  const uint32_t hp = cfg_hp(c), wp = cfg_wp(c);
+  switch (level) {
+    case 0: *h = 2 * hp, *w = 2 * wp; return;     // upsampled ×2: stride 8
+    case 1: *h = hp, *w = wp; return;             // stride 16
+    case 2: *h = hp / 2, *w = wp / 2; return;     // max-pooled: stride 32
+    default: *h = (hp / 2 - 1) / 2 + 1, *w = (wp / 2 - 1) / 2 + 1; return;  // 3×3 s2 p1
+  }
+}
+
+#define CHECK_FIELD(cond, ...) \
+  do {                         \
+    if (!(cond)) return make_status(StatusCode::kBadModelFile, "config: " __VA_ARGS__); \
+  } while (0)
+
+Status validate_config(const ModelConfig& c) {
+  CHECK_FIELD(std::memchr(c.preset, 0, sizeof c.preset) != nullptr, "preset name not terminated");
+  CHECK_FIELD(c.n_cams >= 1 && c.n_cams <= kMaxCams, "n_cams %u not in [1, %u]", c.n_cams, kMaxCams);
+  CHECK_FIELD(c.vit_patch == 16, "vit_patch %u, only 16 is supported", c.vit_patch);
+  CHECK_FIELD(c.img_h >= 32 && c.img_h <= 4096 && c.img_h % 16 == 0, "img_h %u must be a multiple of 16 in [32, 4096]", c.img_h);
+  CHECK_FIELD(c.img_w >= 32 && c.img_w <= 4096 && c.img_w % 16 == 0, "img_w %u must be a multiple of 16 in [32, 4096]", c.img_w);
+  CHECK_FIELD(c.vit_dim >= 1 && c.vit_dim <= 4096, "vit_dim %u out of range", c.vit_dim);
+  CHECK_FIELD(c.vit_heads >= 1 && c.vit_dim % c.vit_heads == 0, "vit_dim %u not divisible by vit_heads %u", c.vit_dim, c.vit_heads);
+  CHECK_FIELD(c.vit_depth >= 1 && c.vit_depth <= 64, "vit_depth %u out of range", c.vit_depth);
+  CHECK_FIELD(c.vit_mlp >= 1 && c.vit_mlp <= 16384, "vit_mlp %u out of range", c.vit_mlp);
+  for (int k = 0; k < 3; ++k) CHECK_FIELD(c.vit_out_idx[k] < c.vit_depth, "vit_out_idx[%d] = %u not below depth %u", k, c.vit_out_idx[k], c.vit_depth);
+  CHECK_FIELD(c.c_bev >= 8 && c.c_bev <= 4096, "c_bev %u out of range", c.c_bev);
+  CHECK_FIELD(c.ca_heads >= 1 && c.c_bev % c.ca_heads == 0, "c_bev %u not divisible by ca_heads %u", c.c_bev, c.ca_heads);
+  CHECK_FIELD(c.sa_heads >= 1 && c.c_bev % c.sa_heads == 0, "c_bev %u not divisible by sa_heads %u", c.c_bev, c.sa_heads);
+  CHECK_FIELD(c.ca_levels == kFpnLevels, "ca_levels %u, the FPN has %u", c.ca_levels, kFpnLevels);
+  CHECK_FIELD(c.sa_points >= 1 && c.sa_points <= 64, "sa_points %u out of range", c.sa_points);
+  CHECK_FIELD(c.z_anchors >= 1 && c.z_anchors <= 16, "z_anchors %u out of range", c.z_anchors);
+  CHECK_FIELD(c.ca_points >= 1 && c.ca_points <= 64 && c.ca_points % c.z_anchors == 0, "ca_points %u must be a multiple of z_anchors %u", c.ca_points, c.z_anchors);
+  CHECK_FIELD(c.pos_freqs >= 1 && c.pos_freqs <= 16, "pos_freqs %u out of range", c.pos_freqs);
+  CHECK_FIELD(c.enc_layers >= 1 && c.enc_layers <= 32, "enc_layers %u out of range", c.enc_layers);
+  CHECK_FIELD(c.ffn_dim >= 1 && c.ffn_dim <= 16384, "ffn_dim %u out of range", c.ffn_dim);
+  CHECK_FIELD(c.tok_patch >= 1 && c.bev_h == kTokGrid * c.tok_patch && c.bev_w == kTokGrid * c.tok_patch,
+              "bev %ux%u must be 32*tok_patch (%u) square", c.bev_h, c.bev_w, c.tok_patch);
+  CHECK_FIELD(c.c_tok >= 1 && c.c_tok <= 4096, "c_tok %u out of range", c.c_tok);
+  uint32_t h3, w3;
+  fpn_level_shape(c, 3, &h3, &w3);
+  CHECK_FIELD(cfg_hp(c) >= 2 && cfg_wp(c) >= 2, "input %ux%u too small for 4 FPN levels", c.img_h, c.img_w);
+  for (int i = 0; i < 6; ++i) CHECK_FIELD(std::isfinite(c.pc_range[i]), "pc_range[%d] not finite", i);
+  CHECK_FIELD(c.pc_range[3] > c.pc_range[0] && c.pc_range[4] > c.pc_range[1] && c.pc_range[5] > c.pc_range[2], "pc_range is empty");
+  return Status::Ok();
+}
+
+}  // namespace dtrt

@@ -1,0 +1,52 @@
+// The model configuration: every size the graph, the planner and the weight table
+// derive from. Stored verbatim in the .dtm file (docs/formats.md); the numbers of the
+// presets are those of DESIGN.md §2 and docs/model.md.
+#pragma once
+#include <cstdint>
+
+#include "runtime/core/status.h"
+
+namespace dtrt {
+
+// Plain old data, fixed layout: it is written into model files as bytes.
+struct ModelConfig {
+  char preset[16];        // "tiny", "ecu", "paper" or a custom name
+  uint32_t n_cams;        // cameras in the rig the model expects
+  uint32_t img_h, img_w;  // model input size, pixels
+  uint32_t vit_patch;     // 16
+  uint32_t vit_dim, vit_depth, vit_heads, vit_mlp;
+  uint32_t vit_out_idx[3];  // blocks whose outputs feed the FPN
+  uint32_t c_bev;           // FPN / BEV channels
+  uint32_t bev_h, bev_w;    // BEV grid cells
+  uint32_t enc_layers;
+  uint32_t ffn_dim;
+  uint32_t tok_patch, c_tok;  // patchify: p×p cells → one c_tok token
+  uint32_t sa_heads, sa_points;
+  uint32_t ca_heads, ca_levels, ca_points, z_anchors;
+  uint32_t pos_freqs;  // Fourier frequencies per axis of the BEV positional encoding
+  uint32_t dec_blocks, dec_dim, dec_heads;  // decoder (full mode, a later issue)
+  uint32_t reserved[6];  // zero; room for later fields
+  float pc_range[6];  // metres: x0, y0, z0, x1, y1, z1
+};
+static_assert(sizeof(ModelConfig) == 176, "ModelConfig is part of the file format");
+
+constexpr uint32_t kTokGrid = 32;  // scene tokens are always 32×32
+constexpr uint32_t kFpnLevels = 4;
+constexpr uint32_t kMaxCams = 8;
+
+// Fills `out` with a named preset; returns false for an unknown name.
+bool preset_config(const char* name, ModelConfig* out);
+
+// Checks that every field is in range and that the sizes fit together
+// (patch grid, head dims, 32×32 tokens, ...). The message names the bad field.
+Status validate_config(const ModelConfig& cfg);
+
+// Derived sizes.
+inline uint32_t cfg_hp(const ModelConfig& c) { return c.img_h / c.vit_patch; }
+inline uint32_t cfg_wp(const ModelConfig& c) { return c.img_w / c.vit_patch; }
+inline uint32_t cfg_np(const ModelConfig& c) { return cfg_hp(c) * cfg_wp(c); }
+inline uint32_t cfg_bev_cells(const ModelConfig& c) { return c.bev_h * c.bev_w; }
+// FPN level sizes (docs/model.md §2): stride 8, 16, 32, 64.
+void fpn_level_shape(const ModelConfig& c, uint32_t level, uint32_t* h, uint32_t* w);
+
+}  // namespace dtrt

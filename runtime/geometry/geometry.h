@@ -1,0 +1,29 @@
+// Rig geometry, computed once at init (docs/model.md §3). Float64 throughout with
+// Eigen's fixed-size matrices; results stored as float32 in the arena.
+#pragma once
+#include <cstdint>
+
+#include "runtime/core/config.h"
+#include "runtime/geometry/rig.h"
+
+namespace dtrt {
+
+// lidar2img (ego → pixel, 4×4 row-major) of camera `cam`, with K resized from the rig's
+// image size to the model input size.
+void camera_lidar2img(const RigCamera& cam, uint32_t img_w, uint32_t img_h, double out[16]);
+
+// BEV cell centre in metres (DESIGN.md §3).
+void bev_cell_centre(const ModelConfig& cfg, uint32_t h, uint32_t w, double* x, double* y);
+// Height of pillar anchor k in metres.
+double z_anchor(const ModelConfig& cfg, uint32_t k);
+
+// Projects every cell's anchors into every camera:
+//   ref   [n_cams][N][Z][2]  (u/img_w, v/img_h), float32, also for invisible anchors;
+//   vis   [n_cams][N]        1 if any anchor of the cell is visible in the camera;
+//   count [N]                number of cameras that see the cell.
+void compute_reference_points(const ModelConfig& cfg, const Rig& rig, float* ref, uint8_t* vis, uint8_t* count);
+
+// Sinusoidal Fourier features of each cell centre, [N][4·pos_freqs] (float64 → float32).
+void bev_fourier_features(const ModelConfig& cfg, float* out);
+
+}  // namespace dtrt

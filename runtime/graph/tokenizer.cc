@@ -1,0 +1,579 @@
+#include "runtime/graph/tokenizer.h"
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "runtime/geometry/geometry.h"
+#include "runtime/kernels/ref/attention.h"
+#include "runtime/kernels/ref/conv2d.h"
+#include "runtime/kernels/ref/gemm.h"
+#include "runtime/kernels/ref/msda.h"
+#include "runtime/kernels/ref/norm_act.h"
+
+namespace dtrt {
+
+namespace {
+constexpr int64_t kRows = 64;      // row chunk of the BEV and MLP ops: bounds their scratch
+constexpr float kLnEps = 1e-5f;
+}  // namespace
+
+// ---------------------------------------------------------------------------------------
+// Graph construction and planning
+
+int Tokenizer::add_buffer(const char* name, int ndim, const int64_t* shape) {
+  if (n_buffers_ >= kMaxBuffers) return -1;
+  Buffer& b = buffers_[n_buffers_];
+  std::memset(&b, 0, sizeof b);
+  std::snprintf(b.name, sizeof b.name, "%s", name);
+  b.ndim = ndim;
+  for (int i = 0; i < ndim; ++i) b.shape[i] = shape[i];
+  plan_[n_buffers_] = PlanBuffer{0, 1 << 30, -1, 0};
+  int64_t n = 1;
+  for (int i = 0; i < ndim; ++i) n *= shape[i];
+  plan_[n_buffers_].bytes = static_cast<size_t>(n) * sizeof(float);
+  return n_buffers_++;
+}
+
+int Tokenizer::add_buffer(const char* name, int64_t d0, int64_t d1, int64_t d2, int64_t d3) {
+  const int64_t s[4] = {d0, d1, d2, d3};
+  const int ndim = d1 == 0 ? 1 : d2 == 0 ? 2 : d3 == 0 ? 3 : 4;
+  return add_buffer(name, ndim, s);
+}
+
+int Tokenizer::add_node(Op op, int in0, int in1, int out, size_t scratch_floats, int index) {
+  if (n_nodes_ >= kMaxNodes || out < 0 || n_buffers_ >= kMaxBuffers) return -1;
+  const int step = n_nodes_;
+  Node& n = nodes_[n_nodes_++];
+  n.op = op;
+  n.in[0] = static_cast<int16_t>(in0);
+  n.in[1] = static_cast<int16_t>(in1);
+  n.in[2] = n.in[3] = -1;
+  n.out = static_cast<int16_t>(out);
+  n.index = static_cast<int16_t>(index);
+  n.scratch = -1;
+  if (scratch_floats > 0) {
+    char name[40];
+    std::snprintf(name, sizeof name, "scratch.%d", step);
+    n.scratch = static_cast<int16_t>(add_buffer(name, static_cast<int64_t>(scratch_floats)));
+  }
+  return step;
+}
+
+void Tokenizer::add_stage(const char* name, int buffer) {
+  if (n_stages_ >= kMaxStages || buffer < 0) return;
+  std::snprintf(stages_[n_stages_].name, sizeof stages_[n_stages_].name, "%s", name);
+  stages_[n_stages_].buffer = buffer;
+  buffers_[buffer].keep = buffers_[buffer].keep || opts_.keep_stages;
+  ++n_stages_;
+}
+
+Status Tokenizer::build_graph() {
+  const ModelConfig& c = cfg_;
+  const int64_t cams = c.n_cams, hp = cfg_hp(c), wp = cfg_wp(c), np = cfg_np(c), d = c.vit_dim;
+  const int64_t T = cams * np, C = c.c_bev, N = cfg_bev_cells(c);
+  char name[40];
+
+  // Image encoder.
+  in_images_ = add_buffer("input.images", cams, 3, c.img_h, c.img_w);
+  int x = add_buffer("vit.patch_embed", cams, hp, wp, d);
+  add_node(Op::kPatchEmbed, in_images_, -1, x, static_cast<size_t>(np) * 768, 0);
+  int feats[3] = {-1, -1, -1};
+  for (uint32_t i = 0; i < c.vit_depth; ++i) {
+    std::snprintf(name, sizeof name, "vit.block%u", i);
+    const int y = add_buffer(name, cams, hp, wp, d);
+    const size_t scratch = static_cast<size_t>(T * 4 * d + kRows * (2 * d + c.vit_mlp) + np);
+    add_node(Op::kVitBlock, x, -1, y, scratch, static_cast<int>(i));
+    for (int k = 0; k < 3; ++k)
+      if (c.vit_out_idx[k] == i) feats[k] = y;
+    x = y;
+  }
+  for (int k = 0; k < 3; ++k) {
+    std::snprintf(name, sizeof name, "image_features.%d", k);
+    add_stage(name, feats[k]);
+  }
+
+  // Feature pyramid.
+  uint32_t lh[4], lw[4];
+  for (uint32_t l = 0; l < 4; ++l) fpn_level_shape(c, l, &lh[l], &lw[l]);
+  const int c0 = add_buffer("fpn.c0", cams, lh[0], lw[0], d);
+  add_node(Op::kUpsample2x, feats[0], -1, c0, 0, 0);
+  const int c2 = add_buffer("fpn.c2", cams, lh[2], lw[2], d);
+  add_node(Op::kMaxPool, feats[2], -1, c2, 0, 0);
+  const int cin[3] = {c0, feats[1], c2};
+  int lat[3];
+  for (int l = 0; l < 3; ++l) {
+    std::snprintf(name, sizeof name, "fpn.lateral%d", l);
+    lat[l] = add_buffer(name, cams, lh[l], lw[l], C);
+    add_node(Op::kConv, cin[l], -1, lat[l], 0, l);  // conv 0..2: laterals
+  }
+  const int p1 = add_buffer("fpn.p1", cams, lh[1], lw[1], C);
+  add_node(Op::kUpsampleAdd, lat[1], lat[2], p1, 0, 0);
+  const int p0 = add_buffer("fpn.p0", cams, lh[0], lw[0], C);
+  add_node(Op::kUpsampleAdd, lat[0], p1, p0, 0, 0);
+  const int pin[3] = {p0, p1, lat[2]};
+  int outs[4];
+  for (int l = 0; l < 4; ++l) {
+    std::snprintf(name, sizeof name, "fpn.%d", l);
+    outs[l] = add_buffer(name, cams, lh[l], lw[l], C);
+    add_node(Op::kConv, l < 3 ? pin[l] : outs[2], -1, outs[l], 0, 3 + l);  // conv 3..6: fpn_convs
+    add_stage(name, outs[l]);
+  }
+
+  // Value maps of the spatial cross-attention: FPN levels + camera/level embeddings.
+  int64_t keys = 0;
+  for (int l = 0; l < 4; ++l) keys += static_cast<int64_t>(lh[l]) * lw[l];
+  const int vin = add_buffer("bev.value_input", cams, keys, C);
+  add_node(Op::kValueInput, outs[0], outs[1], vin, 0, 0);
+  nodes_[n_nodes_ - 1].in[2] = static_cast<int16_t>(outs[2]);
+  nodes_[n_nodes_ - 1].in[3] = static_cast<int16_t>(outs[3]);
+
+  // BEV encoder layers.
+  bev_query0_ = add_buffer("bev.query0", N, C);
+  buffers_[bev_query0_].external = true;  // the bev_embedding weight itself
+  plan_[bev_query0_].bytes = 0;
+  int q = bev_query0_;
+  const int64_t sa_hp = c.sa_heads * c.sa_points, ca_hlp = c.ca_heads * c.ca_levels * c.ca_points;
+  for (uint32_t i = 0; i < c.enc_layers; ++i) {
+    std::snprintf(name, sizeof name, "bev.layer%u.value", i);
+    const int v = add_buffer(name, cams, keys, C);
+    add_node(Op::kValueProj, vin, -1, v, 0, static_cast<int>(i));
+
+    std::snprintf(name, sizeof name, "bev.layer%u.sa", i);
+    const int sa = add_buffer(name, c.bev_h, c.bev_w, C);
+    add_node(Op::kSelfAttn, q, -1, sa, static_cast<size_t>(N * C + kRows * (2 * C + 5 * sa_hp)), static_cast<int>(i));
+    add_stage(name, sa);
+
+    std::snprintf(name, sizeof name, "bev.layer%u.ca", i);
+    const int ca = add_buffer(name, c.bev_h, c.bev_w, C);
+    add_node(Op::kCrossAttn, sa, v, ca, static_cast<size_t>(kRows * (2 * C + 3 * ca_hlp) + 2 * ca_hlp), static_cast<int>(i));
+    add_stage(name, ca);
+
+    std::snprintf(name, sizeof name, "bev.layer%u", i);
+    const int ffn = add_buffer(name, c.bev_h, c.bev_w, C);
+    add_node(Op::kFfn, ca, -1, ffn, static_cast<size_t>(kRows * c.ffn_dim), static_cast<int>(i));
+    add_stage(name, ffn);
+    q = ffn;
+  }
+
+  // Patchify to scene tokens.
+  out_tokens_ = add_buffer("scene_tokens", kTokGrid, kTokGrid, c.c_tok);
+  add_node(Op::kPatchify, q, -1, out_tokens_, static_cast<size_t>(C) * c.tok_patch * c.tok_patch, 0);
+  buffers_[out_tokens_].keep = true;
+  add_stage("scene_tokens", out_tokens_);
+
+  if (n_buffers_ >= kMaxBuffers || n_nodes_ >= kMaxNodes)
+    return make_status(StatusCode::kUnsupported, "graph too large for this build (%d buffers, %d nodes)", n_buffers_,
+                       n_nodes_);
+  return Status::Ok();
+}
+
+// Persistent tensors, in one fixed order; offsets from the start of the persistent block.
+size_t Tokenizer::persistent_layout(size_t* off) const {
+  const ModelConfig& c = cfg_;
+  const size_t N = cfg_bev_cells(c), C = c.c_bev;
+  const size_t sizes[] = {
+      c.n_cams * N * c.z_anchors * 2 * sizeof(float),  // ref_cam
+      c.n_cams * N,                                    // vis
+      N,                                               // count
+      N * C * sizeof(float),                           // bev_pos
+      C * 9 * C * sizeof(float), C * 9 * C * sizeof(float), C * 9 * C * sizeof(float), C * 9 * C * sizeof(float),
+      4 * 2 * sizeof(int32_t),                         // level_hw
+      4 * sizeof(int64_t),                             // level_start
+  };
+  size_t total = 0;
+  for (size_t i = 0; i < sizeof sizes / sizeof sizes[0]; ++i) {
+    if (off) off[i] = total;
+    total += align_up(sizes[i]);
+  }
+  return total;
+}
+
+Status Tokenizer::plan(const ModelConfig& cfg, const TokenizerOptions& opts) {
+  planned_ = ready_ = false;
+  DTRT_RETURN_IF_ERROR(validate_config(cfg));
+  if (cfg.vit_depth > kMaxVitDepth || cfg.enc_layers > kMaxEncLayers)
+    return make_status(StatusCode::kUnsupported, "config too deep for this build");
+  cfg_ = cfg;
+  opts_ = opts;
+  n_buffers_ = n_nodes_ = n_stages_ = 0;
+  DTRT_RETURN_IF_ERROR(build_graph());
+
+  // Lifetimes from the node order: a buffer lives from its first to its last use.
+  for (int s = 0; s < n_nodes_; ++s) {
+    const Node& n = nodes_[s];
+    const int used[6] = {n.in[0], n.in[1], n.in[2], n.in[3], n.out, n.scratch};
+    for (int b : used) {
+      if (b < 0) continue;
+      if (s < plan_[b].first) plan_[b].first = s;
+      if (s > plan_[b].last) plan_[b].last = s;
+    }
+  }
+  for (int b = 0; b < n_buffers_; ++b) {
+    if (plan_[b].last < 0) plan_[b].first = plan_[b].last = 0;  // unused: harmless
+    if (buffers_[b].keep) plan_[b].last = n_nodes_ - 1;
+  }
+  summary_ = PlanSummary();
+  summary_.planned_bytes = plan_greedy(plan_, n_buffers_, planner_scratch_);
+  summary_.lower_bound = plan_lower_bound(plan_, n_buffers_);
+  summary_.persistent_bytes = persistent_layout(nullptr);
+  summary_.arena_bytes = Arena::bytes_needed(summary_.planned_bytes, summary_.persistent_bytes);
+  summary_.n_buffers = n_buffers_;
+  summary_.n_nodes = n_nodes_;
+  if (!plan_is_valid(plan_, n_buffers_, summary_.planned_bytes))
+    return make_status(StatusCode::kInternal, "memory plan has overlapping live buffers");
+  planned_ = true;
+  return Status::Ok();
+}
+
+Status required_arena_bytes(const ModelConfig& cfg, const TokenizerOptions& opts, size_t* out) {
+  static Tokenizer t;  // ~100 KB: too big for an ECU stack
+  DTRT_RETURN_IF_ERROR(t.plan(cfg, opts));
+  *out = t.required_arena_bytes();
+  return Status::Ok();
+}
+
+// ---------------------------------------------------------------------------------------
+// Init: weights, rig, arena, precomputed geometry
+
+Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, size_t arena_bytes,
+                       const TokenizerOptions& opts) {
+  ready_ = false;
+  if (model.header == nullptr) return make_status(StatusCode::kInvalidArgument, "model file not parsed");
+  DTRT_RETURN_IF_ERROR(plan(model.config, opts));
+  DTRT_RETURN_IF_ERROR(bind_from_model(model, &w_));
+  DTRT_RETURN_IF_ERROR(validate_rig(rig));
+  if (rig.n_cams != cfg_.n_cams)
+    return make_status(StatusCode::kBadRig, "rig '%s' has %u cameras, the model expects %u", rig.name, rig.n_cams,
+                       cfg_.n_cams);
+  if (arena == nullptr || arena_bytes < summary_.arena_bytes)
+    return make_status(StatusCode::kArenaTooSmall, "arena is %zu bytes, this model and rig need %zu", arena_bytes,
+                       summary_.arena_bytes);
+  arena_.reset(arena, arena_bytes);
+  size_t off[10];
+  const size_t persistent = persistent_layout(off);
+  uint8_t* p = static_cast<uint8_t*>(arena_.alloc_persistent(persistent));
+  if (p == nullptr || !arena_.reserve_planned(summary_.planned_bytes))
+    return make_status(StatusCode::kArenaTooSmall, "arena is %zu bytes, this model and rig need %zu", arena_bytes,
+                       summary_.arena_bytes);
+  for (int b = 0; b < n_buffers_; ++b) buffers_[b].ptr = arena_.planned_base() + plan_[b].offset;
+  buffers_[bev_query0_].ptr = reinterpret_cast<uint8_t*>(const_cast<float*>(w_.bev_embedding));
+
+  ref_cam_ = reinterpret_cast<float*>(p + off[0]);
+  vis_ = p + off[1];
+  count_ = p + off[2];
+  bev_pos_ = reinterpret_cast<float*>(p + off[3]);
+  for (int l = 0; l < 4; ++l) fpn_packed_[l] = reinterpret_cast<float*>(p + off[4 + l]);
+  level_hw_ = reinterpret_cast<int32_t*>(p + off[8]);
+  level_start_ = reinterpret_cast<int64_t*>(p + off[9]);
+
+  compute_reference_points(cfg_, rig, ref_cam_, vis_, count_);
+  // Positional encoding: Fourier features through bev_pos_proj. The N×4F features are
+  // staged in the planned region, which holds nothing yet at init.
+  const int64_t N = cfg_bev_cells(cfg_), C = cfg_.c_bev, F4 = 4 * cfg_.pos_freqs;
+  if (static_cast<size_t>(N * F4) * sizeof(float) > summary_.planned_bytes)
+    return make_status(StatusCode::kInternal, "planned region too small to stage positional features");
+  float* feats = reinterpret_cast<float*>(arena_.planned_base());
+  bev_fourier_features(cfg_, feats);
+  ref::linear_f32(feats, N, F4, F4, w_.bev_pos_proj.w, w_.bev_pos_proj.b, C, bev_pos_, C);
+  for (int l = 0; l < 4; ++l) ref::pack_conv_weight(w_.fpn[l].w, C, C, 3, 3, fpn_packed_[l]);
+  int64_t start = 0;
+  for (uint32_t l = 0; l < 4; ++l) {
+    uint32_t h, w;
+    fpn_level_shape(cfg_, l, &h, &w);
+    level_hw_[2 * l] = static_cast<int32_t>(h);
+    level_hw_[2 * l + 1] = static_cast<int32_t>(w);
+    level_start_[l] = start;
+    start += static_cast<int64_t>(h) * w;
+  }
+  ready_ = true;
+  return Status::Ok();
+}
+
+TensorView Tokenizer::input() const {
+  const Buffer& b = buffers_[in_images_];
+  return make_view(DType::kF32, b.ptr, b.ndim, b.shape);
+}
+
+TensorView Tokenizer::scene_tokens() const {
+  const Buffer& b = buffers_[out_tokens_];
+  return make_view(DType::kF32, b.ptr, b.ndim, b.shape);
+}
+
+TensorView Tokenizer::stage(int i) const {
+  const Buffer& b = buffers_[stages_[i].buffer];
+  return make_view(DType::kF32, b.ptr, b.ndim, b.shape);
+}
+
+Status Tokenizer::run() {
+  if (!ready_) return make_status(StatusCode::kInvalidArgument, "run() before a successful init()");
+  for (int s = 0; s < n_nodes_; ++s) exec(nodes_[s]);
+  return Status::Ok();
+}
+
+// ---------------------------------------------------------------------------------------
+// Node execution
+
+void Tokenizer::exec(const Node& n) {
+  const ModelConfig& c = cfg_;
+  switch (n.op) {
+    case Op::kPatchEmbed: return exec_patch_embed(n);
+    case Op::kVitBlock: return exec_vit_block(n);
+    case Op::kUpsample2x: {
+      const int64_t hp = cfg_hp(c), wp = cfg_wp(c), d = c.vit_dim;
+      for (uint32_t cam = 0; cam < c.n_cams; ++cam)
+        ref::upsample_nearest_nhwc_f32(f(n.in[0]) + cam * hp * wp * d, hp, wp, d, 2 * hp, 2 * wp,
+                                       f(n.out) + cam * 4 * hp * wp * d, false);
+      return;
+    }
+    case Op::kMaxPool: {
+      const int64_t hp = cfg_hp(c), wp = cfg_wp(c), d = c.vit_dim;
+      for (uint32_t cam = 0; cam < c.n_cams; ++cam)
+        ref::maxpool2x2_nhwc_f32(f(n.in[0]) + cam * hp * wp * d, hp, wp, d, f(n.out) + cam * (hp / 2) * (wp / 2) * d);
+      return;
+    }
+    case Op::kConv: return exec_conv(n);
+    case Op::kUpsampleAdd: {
+      const Buffer& big = buffers_[n.in[0]];
+      const Buffer& small = buffers_[n.in[1]];
+      const int64_t H = big.shape[1], W = big.shape[2], h = small.shape[1], w = small.shape[2], C = big.shape[3];
+      for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+        float* o = f(n.out) + cam * H * W * C;
+        std::memcpy(o, f(n.in[0]) + cam * H * W * C, static_cast<size_t>(H * W * C) * sizeof(float));
+        ref::upsample_nearest_nhwc_f32(f(n.in[1]) + cam * h * w * C, h, w, C, H, W, o, true);
+      }
+      return;
+    }
+    case Op::kValueInput: return exec_value_input(n);
+    case Op::kValueProj: {
+      const LinearW& l = w_.layers[n.index].ca_value;
+      const Buffer& b = buffers_[n.out];
+      ref::linear_f32(f(n.in[0]), b.shape[0] * b.shape[1], c.c_bev, c.c_bev, l.w, l.b, c.c_bev, f(n.out), c.c_bev);
+      return;
+    }
+    case Op::kSelfAttn: return exec_self_attn(n);
+    case Op::kCrossAttn: return exec_cross_attn(n);
+    case Op::kFfn: return exec_ffn(n);
+    case Op::kPatchify: return exec_patchify(n);
+  }
+}
+
+// Conv2d(3→d, 16×16, stride 16) as a gather of each patch in (c, ky, kx) order — the
+// weight's own order — followed by one Linear; then the learned position embedding.
+void Tokenizer::exec_patch_embed(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const int64_t H = c.img_h, W = c.img_w, hp = cfg_hp(c), wp = cfg_wp(c), np = hp * wp, d = c.vit_dim;
+  float* g = f(n.scratch);  // [np][768]
+  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+    const float* img = f(n.in[0]) + cam * 3 * H * W;
+    for (int64_t py = 0; py < hp; ++py)
+      for (int64_t px = 0; px < wp; ++px) {
+        float* row = g + (py * wp + px) * 768;
+        for (int ch = 0; ch < 3; ++ch)
+          for (int ky = 0; ky < 16; ++ky)
+            std::memcpy(row + (ch * 16 + ky) * 16, img + (ch * H + py * 16 + ky) * W + px * 16, 16 * sizeof(float));
+      }
+    float* out = f(n.out) + cam * np * d;
+    ref::linear_f32(g, np, 768, 768, w_.patch_embed.w, w_.patch_embed.b, d, out, d);
+    ref::add_f32(out, w_.pos_embed, out, np * d);
+  }
+}
+
+// Pre-norm ViT block: y = x + proj(attn(LN1 x)); y = y + fc2(GELU(fc1(LN2 y))).
+void Tokenizer::exec_vit_block(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const VitBlockW& bw = w_.blocks[n.index];
+  const int64_t np = cfg_np(c), d = c.vit_dim, T = c.n_cams * np, heads = c.vit_heads, hd = d / heads;
+  const int64_t mlp = c.vit_mlp;
+  const float* x = f(n.in[0]);
+  float* y = f(n.out);
+  float* qkv = f(n.scratch);     // [T][3d]
+  float* ao = qkv + T * 3 * d;   // [T][d]
+  float* ln = ao + T * d;        // [kRows][d]
+  float* hid = ln + kRows * d;   // [kRows][mlp]
+  float* tmp = hid + kRows * mlp;  // [kRows][d]
+  float* scores = tmp + kRows * d; // [np]
+  for (int64_t r = 0; r < T; r += kRows) {
+    const int64_t m = T - r < kRows ? T - r : kRows;
+    ref::layernorm_f32(x + r * d, m, d, bw.norm1.g, bw.norm1.b, kLnEps, ln);
+    ref::linear_f32(ln, m, d, d, bw.qkv.w, bw.qkv.b, 3 * d, qkv + r * 3 * d, 3 * d);
+  }
+  const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
+  for (uint32_t cam = 0; cam < c.n_cams; ++cam)
+    for (int64_t h = 0; h < heads; ++h) {
+      const float* base = qkv + cam * np * 3 * d + h * hd;
+      ref::attention_head_f32(base, 3 * d, base + d, 3 * d, base + 2 * d, 3 * d, np, np, hd, scale, scores,
+                              ao + cam * np * d + h * hd, d);
+    }
+  ref::linear_f32(ao, T, d, d, bw.proj.w, bw.proj.b, d, y, d);
+  ref::add_f32(y, x, y, T * d);
+  for (int64_t r = 0; r < T; r += kRows) {
+    const int64_t m = T - r < kRows ? T - r : kRows;
+    ref::layernorm_f32(y + r * d, m, d, bw.norm2.g, bw.norm2.b, kLnEps, ln);
+    ref::linear_f32(ln, m, d, d, bw.fc1.w, bw.fc1.b, mlp, hid, mlp);
+    ref::gelu_f32(hid, m * mlp);
+    ref::linear_f32(hid, m, mlp, mlp, bw.fc2.w, bw.fc2.b, d, tmp, d);
+    ref::add_f32(y + r * d, tmp, y + r * d, m * d);
+  }
+}
+
+// Convs 0..2 are the 1×1 laterals (a Linear over pixels), 3..6 the 3×3 FPN convs
+// (the last with stride 2).
+void Tokenizer::exec_conv(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const Buffer& in = buffers_[n.in[0]];
+  const Buffer& out = buffers_[n.out];
+  const int64_t H = in.shape[1], W = in.shape[2], Ci = in.shape[3], C = c.c_bev;
+  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+    const float* src = f(n.in[0]) + cam * H * W * Ci;
+    float* dst = f(n.out) + cam * out.shape[1] * out.shape[2] * C;
+    if (n.index < 3) {
+      const LinearW& l = w_.lateral[n.index];
+      ref::linear_f32(src, H * W, Ci, Ci, l.w, l.b, C, dst, C);
+    } else {
+      const int l = n.index - 3;
+      ref::conv2d_nhwc_f32(src, H, W, Ci, fpn_packed_[l], w_.fpn[l].b, C, 3, 3, l == 3 ? 2 : 1, 1, dst);
+    }
+  }
+}
+
+void Tokenizer::exec_value_input(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const int64_t C = c.c_bev, keys = buffers_[n.out].shape[1];
+  float* out = f(n.out);
+  for (uint32_t cam = 0; cam < c.n_cams; ++cam)
+    for (int l = 0; l < 4; ++l) {
+      const int64_t hw = static_cast<int64_t>(level_hw_[2 * l]) * level_hw_[2 * l + 1];
+      const float* src = f(n.in[l]) + cam * hw * C;
+      for (int64_t i = 0; i < hw; ++i) {
+        float* o = out + (cam * keys + level_start_[l] + i) * C;
+        for (int64_t ch = 0; ch < C; ++ch)
+          o[ch] = src[i * C + ch] + w_.cams_embeds[cam * C + ch] + w_.level_embeds[l * C + ch];
+      }
+    }
+}
+
+// BEV deformable self-attention (docs/model.md §4, step 1), rows in chunks of kRows.
+void Tokenizer::exec_self_attn(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const EncLayerW& e = w_.layers[n.index];
+  const int64_t N = cfg_bev_cells(c), C = c.c_bev, H = c.sa_heads, P = c.sa_points, hd = C / H;
+  const float* query = f(n.in[0]);
+  float* out = f(n.out);
+  float* val = f(n.scratch);      // [N][C]
+  float* qpos = val + N * C;      // [kRows][C]
+  float* samp = qpos + kRows * C; // [kRows][C]
+  float* off = samp + kRows * C;  // [kRows][H·P·2]
+  float* aw = off + kRows * H * P * 2;  // [kRows][H·P]
+  float* loc = aw + kRows * H * P;      // [kRows][H·P·2]
+  ref::linear_f32(query, N, C, C, e.sa_value.w, e.sa_value.b, C, val, C);
+  const int32_t hw[2] = {static_cast<int32_t>(c.bev_h), static_cast<int32_t>(c.bev_w)};
+  const int64_t start[1] = {0};
+  const ref::MsdaLevels lv{1, hw, start};
+  for (int64_t r = 0; r < N; r += kRows) {
+    const int64_t m = N - r < kRows ? N - r : kRows;
+    ref::add_f32(query + r * C, bev_pos_ + r * C, qpos, m * C);
+    ref::linear_f32(qpos, m, C, C, e.sa_offsets.w, e.sa_offsets.b, H * P * 2, off, H * P * 2);
+    ref::linear_f32(qpos, m, C, C, e.sa_weights.w, e.sa_weights.b, H * P, aw, H * P);
+    ref::softmax_f32(aw, m * H, P);
+    for (int64_t i = 0; i < m; ++i) {
+      const int64_t cell = r + i, h = cell / c.bev_w, w = cell % c.bev_w;
+      const float rx = (static_cast<float>(w) + 0.5f) / static_cast<float>(c.bev_w);
+      const float ry = (static_cast<float>(h) + 0.5f) / static_cast<float>(c.bev_h);
+      for (int64_t k = 0; k < H * P; ++k) {
+        loc[(i * H * P + k) * 2] = rx + off[(i * H * P + k) * 2] / static_cast<float>(c.bev_w);
+        loc[(i * H * P + k) * 2 + 1] = ry + off[(i * H * P + k) * 2 + 1] / static_cast<float>(c.bev_h);
+      }
+    }
+    ref::msda_f32(val, lv, H, hd, loc, aw, m, P, samp, false);
+    ref::linear_f32(samp, m, C, C, e.sa_output.w, e.sa_output.b, C, out + r * C, C);
+    ref::add_f32(out + r * C, query + r * C, out + r * C, m * C);
+    ref::layernorm_f32(out + r * C, m, C, e.norms[0].g, e.norms[0].b, kLnEps, out + r * C);
+  }
+}
+
+// Spatial cross-attention (docs/model.md §4, step 2): each cell samples every camera
+// that sees it, around that camera's projections of the cell's pillar anchors.
+void Tokenizer::exec_cross_attn(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const EncLayerW& e = w_.layers[n.index];
+  const int64_t N = cfg_bev_cells(c), C = c.c_bev, H = c.ca_heads, L = c.ca_levels, P = c.ca_points;
+  const int64_t Z = c.z_anchors, hd = C / H, HLP = H * L * P;
+  const int64_t keys = buffers_[n.in[1]].shape[1];
+  const float* query = f(n.in[0]);
+  const float* value = f(n.in[1]);
+  float* out = f(n.out);
+  float* qpos = f(n.scratch);        // [kRows][C]
+  float* slots = qpos + kRows * C;   // [kRows][C]
+  float* off = slots + kRows * C;    // [kRows][HLP·2]
+  float* aw = off + kRows * HLP * 2; // [kRows][HLP]
+  float* loc = aw + kRows * HLP;     // [HLP·2] one query, one camera
+  const ref::MsdaLevels lv{static_cast<int>(L), level_hw_, level_start_};
+  for (int64_t r = 0; r < N; r += kRows) {
+    const int64_t m = N - r < kRows ? N - r : kRows;
+    ref::add_f32(query + r * C, bev_pos_ + r * C, qpos, m * C);
+    ref::linear_f32(qpos, m, C, C, e.ca_offsets.w, e.ca_offsets.b, HLP * 2, off, HLP * 2);
+    ref::linear_f32(qpos, m, C, C, e.ca_weights.w, e.ca_weights.b, HLP, aw, HLP);
+    ref::softmax_f32(aw, m * H, L * P);  // jointly over levels × points, per head
+    for (int64_t i = 0; i < m * C; ++i) slots[i] = 0.0f;
+    for (uint32_t cam = 0; cam < c.n_cams; ++cam)
+      for (int64_t i = 0; i < m; ++i) {
+        const int64_t cell = r + i;
+        if (!vis_[cam * N + cell]) continue;
+        const float* ref_pts = ref_cam_ + (cam * N + cell) * Z * 2;  // [Z][2]
+        for (int64_t h = 0; h < H; ++h)
+          for (int64_t l = 0; l < L; ++l) {
+            const float wl = static_cast<float>(level_hw_[2 * l + 1]), hl = static_cast<float>(level_hw_[2 * l]);
+            for (int64_t p = 0; p < P; ++p) {
+              const int64_t k = (h * L + l) * P + p;
+              const float* o2 = off + (i * HLP + k) * 2;
+              loc[2 * k] = ref_pts[(p % Z) * 2] + o2[0] / wl;
+              loc[2 * k + 1] = ref_pts[(p % Z) * 2 + 1] + o2[1] / hl;
+            }
+          }
+        ref::msda_f32(value + cam * keys * C, lv, H, hd, loc, aw + i * HLP, 1, P, slots + i * C, true);
+      }
+    for (int64_t i = 0; i < m; ++i) {
+      const float cnt = static_cast<float>(count_[r + i] > 0 ? count_[r + i] : 1);
+      for (int64_t ch = 0; ch < C; ++ch) slots[i * C + ch] /= cnt;
+    }
+    ref::linear_f32(slots, m, C, C, e.ca_output.w, e.ca_output.b, C, out + r * C, C);
+    ref::add_f32(out + r * C, query + r * C, out + r * C, m * C);
+    ref::layernorm_f32(out + r * C, m, C, e.norms[1].g, e.norms[1].b, kLnEps, out + r * C);
+  }
+}
+
+void Tokenizer::exec_ffn(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const EncLayerW& e = w_.layers[n.index];
+  const int64_t N = cfg_bev_cells(c), C = c.c_bev, F = c.ffn_dim;
+  const float* x = f(n.in[0]);
+  float* out = f(n.out);
+  float* hid = f(n.scratch);  // [kRows][F]
+  for (int64_t r = 0; r < N; r += kRows) {
+    const int64_t m = N - r < kRows ? N - r : kRows;
+    ref::linear_f32(x + r * C, m, C, C, e.ffn1.w, e.ffn1.b, F, hid, F);
+    ref::relu_f32(hid, m * F);
+    ref::linear_f32(hid, m, F, F, e.ffn2.w, e.ffn2.b, C, out + r * C, C);
+    ref::add_f32(out + r * C, x + r * C, out + r * C, m * C);
+    ref::layernorm_f32(out + r * C, m, C, e.norms[2].g, e.norms[2].b, kLnEps, out + r * C);
+  }
+}
+
+// Conv2d(C → c_tok, p×p, stride p): gather each patch in (c, dy, dx) order, one Linear row.
+void Tokenizer::exec_patchify(const Node& n) {
+  const ModelConfig& c = cfg_;
+  const int64_t C = c.c_bev, p = c.tok_patch, W = c.bev_w, K = C * p * p;
+  const float* bev = f(n.in[0]);
+  float* g = f(n.scratch);  // [C·p·p]
+  for (uint32_t i = 0; i < kTokGrid; ++i)
+    for (uint32_t j = 0; j < kTokGrid; ++j) {
+      for (int64_t ch = 0; ch < C; ++ch)
+        for (int64_t dy = 0; dy < p; ++dy)
+          for (int64_t dx = 0; dx < p; ++dx) g[(ch * p + dy) * p + dx] = bev[((p * i + dy) * W + p * j + dx) * C + ch];
+      ref::linear_f32(g, 1, K, K, w_.patchify.w, w_.patchify.b, c.c_tok, f(n.out) + (i * kTokGrid + j) * c.c_tok,
+                      c.c_tok);
+    }
+}
+
+}  // namespace dtrt

@@ -1,0 +1,145 @@
+// The fp32 scene tokenizer: six images in, a 32×32×c_tok scene-token buffer out
+// (DESIGN.md §1, docs/model.md). The graph is a fixed list of coarse nodes built from
+// the config; every intermediate tensor and every node's scratch is a buffer with a
+// lifetime in node steps, placed by the static planner into the caller's arena.
+//
+//   Tokenizer tok;                                  // ~100 KB of fixed tables; static is fine
+//   tok.plan(cfg, opts);  n = tok.required_arena_bytes();
+//   tok.init(model, rig, arena, n, opts);           // binds weights, precomputes geometry
+//   fill tok.input() [n_cams][3][H][W];  tok.run();  read tok.scene_tokens() [32][32][c_tok]
+//
+// Nothing here allocates, throws or opens files.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "runtime/core/arena.h"
+#include "runtime/core/config.h"
+#include "runtime/core/model_file.h"
+#include "runtime/core/planner.h"
+#include "runtime/core/tensor.h"
+#include "runtime/geometry/rig.h"
+#include "runtime/graph/weights.h"
+
+namespace dtrt {
+
+struct TokenizerOptions {
+  // Keep every stage output (encoder features, FPN levels, BEV layers) alive to the end
+  // of the frame so it can be read after run(): for golden tests and debugging. Costs
+  // arena; off in production, where only the scene tokens survive.
+  bool keep_stages = false;
+};
+
+struct PlanSummary {
+  size_t planned_bytes = 0;     // the planned (reused) region
+  size_t lower_bound = 0;       // the largest set of buffers alive at one step
+  size_t persistent_bytes = 0;  // geometry, positional encoding, packed weights
+  size_t arena_bytes = 0;       // what required_arena_bytes() returns
+  int n_buffers = 0;
+  int n_nodes = 0;
+};
+
+class Tokenizer {
+ public:
+  static constexpr int kMaxBuffers = 320;
+  static constexpr int kMaxNodes = 160;
+  static constexpr int kMaxStages = 3 + 4 + 3 * kMaxEncLayers + 1;
+
+  // Builds the graph and the memory plan for a config; no arena needed.
+  Status plan(const ModelConfig& cfg, const TokenizerOptions& opts);
+  size_t required_arena_bytes() const { return summary_.arena_bytes; }
+  const PlanSummary& summary() const { return summary_; }
+
+  // plan() for the model's config, then binds weights, checks the rig, places buffers in
+  // the arena and precomputes the rig geometry. The model bytes must outlive the tokenizer.
+  Status init(const ModelFile& model, const Rig& rig, uint8_t* arena, size_t arena_bytes,
+              const TokenizerOptions& opts);
+
+  TensorView input() const;         // [n_cams, 3, img_h, img_w]; fill before every run()
+  Status run();
+  TensorView scene_tokens() const;  // [32, 32, c_tok]; valid until the next run()
+
+  int stage_count() const { return n_stages_; }
+  const char* stage_name(int i) const { return stages_[i].name; }
+  TensorView stage(int i) const;  // valid after run() when keep_stages (else only scene_tokens)
+
+  int buffer_count() const { return n_buffers_; }
+  const char* buffer_name(int i) const { return buffers_[i].name; }
+  const PlanBuffer& buffer_plan(int i) const { return plan_[i]; }
+  const ModelConfig& config() const { return cfg_; }
+
+ private:
+  enum class Op : uint8_t {
+    kPatchEmbed, kVitBlock, kUpsample2x, kMaxPool, kConv, kUpsampleAdd,
+    kValueInput, kValueProj, kSelfAttn, kCrossAttn, kFfn, kPatchify,
+  };
+  struct Node {
+    Op op;
+    int16_t in[4];
+    int16_t out;
+    int16_t scratch;  // -1 when the node needs none
+    int16_t index;    // block / layer / conv number
+  };
+  struct Buffer {
+    char name[40];
+    int ndim;
+    int64_t shape[4];  // f32 elements
+    bool external;     // lives outside the plan (a weight)
+    bool keep;         // alive until the end of the frame
+    uint8_t* ptr;
+  };
+  struct Stage {
+    char name[32];
+    int buffer;
+  };
+
+  int add_buffer(const char* name, int ndim, const int64_t* shape);
+  int add_buffer(const char* name, int64_t d0, int64_t d1 = 0, int64_t d2 = 0, int64_t d3 = 0);
+  int add_node(Op op, int in0, int in1, int out, size_t scratch_floats, int index);
+  void add_stage(const char* name, int buffer);
+  Status build_graph();
+  size_t persistent_layout(size_t* offsets) const;  // returns total bytes
+
+  float* f(int buffer) const { return reinterpret_cast<float*>(buffers_[buffer].ptr); }
+  void exec(const Node& n);
+  void exec_patch_embed(const Node& n);
+  void exec_vit_block(const Node& n);
+  void exec_conv(const Node& n);
+  void exec_value_input(const Node& n);
+  void exec_self_attn(const Node& n);
+  void exec_cross_attn(const Node& n);
+  void exec_ffn(const Node& n);
+  void exec_patchify(const Node& n);
+
+  ModelConfig cfg_{};
+  TokenizerOptions opts_{};
+  bool planned_ = false, ready_ = false;
+  PlanSummary summary_{};
+
+  Buffer buffers_[kMaxBuffers];
+  PlanBuffer plan_[kMaxBuffers];
+  int32_t planner_scratch_[2 * kMaxBuffers];
+  int n_buffers_ = 0;
+  Node nodes_[kMaxNodes];
+  int n_nodes_ = 0;
+  Stage stages_[kMaxStages];
+  int n_stages_ = 0;
+  int in_images_ = -1, out_tokens_ = -1, bev_query0_ = -1;
+
+  // Bound at init.
+  TokenizerWeights w_{};
+  Arena arena_;
+  // Persistent (arena tail), computed at init from the rig and the weights:
+  float* ref_cam_ = nullptr;     // [n_cams][N][Z][2] normalised image coordinates
+  uint8_t* vis_ = nullptr;       // [n_cams][N] camera sees the cell at some anchor
+  uint8_t* count_ = nullptr;     // [N] cameras that see the cell
+  float* bev_pos_ = nullptr;     // [N][C] positional encoding
+  float* fpn_packed_[4] = {};    // [C][3][3][C] FPN 3×3 weights, packed for the conv kernel
+  int32_t* level_hw_ = nullptr;  // [4][2]
+  int64_t* level_start_ = nullptr;  // [4]
+};
+
+// Convenience: arena bytes that init() will need for this config.
+Status required_arena_bytes(const ModelConfig& cfg, const TokenizerOptions& opts, size_t* out);
+
+}  // namespace dtrt

@@ -1,0 +1,155 @@
+#include "runtime/graph/weights.h"
+
+#include <cstdio>
+#include <cstring>
+
+namespace dtrt {
+
+namespace {
+
+// Names are built into a fixed buffer; snprintf with %s/%u does not allocate.
+class Namer {
+ public:
+  const char* operator()(const char* fmt, unsigned a = 0, unsigned b = 0) {
+    std::snprintf(buf_, sizeof buf_, fmt, a, b);
+    return buf_;
+  }
+
+ private:
+  char buf_[kDtmNameBytes];
+};
+
+struct Walker {
+  WeightBinder* b;
+  Namer name;
+
+  const float* t(const char* n, int64_t d0, int64_t d1 = 0, int64_t d2 = 0, int64_t d3 = 0) {
+    const int64_t shape[4] = {d0, d1, d2, d3};
+    const int ndim = d1 == 0 ? 1 : d2 == 0 ? 2 : d3 == 0 ? 3 : 4;
+    return b->bind(n, ndim, shape);
+  }
+  // "prefix.weight" [out, in...] and "prefix.bias" [out].
+  LinearW lin(const char* prefix, int64_t out, int64_t in, int64_t kh = 0, int64_t kw = 0) {
+    char p[kDtmNameBytes - 8];
+    std::snprintf(p, sizeof p, "%s", prefix);
+    char n[kDtmNameBytes];
+    LinearW l;
+    std::snprintf(n, sizeof n, "%s.weight", p);
+    l.w = t(n, out, in, kh, kw);
+    std::snprintf(n, sizeof n, "%s.bias", p);
+    l.b = t(n, out);
+    return l;
+  }
+  NormW norm(const char* prefix, int64_t c) {
+    LinearW l = lin(prefix, c, 0);
+    NormW nw;
+    nw.g = l.w;
+    nw.b = l.b;
+    return nw;
+  }
+};
+
+}  // namespace
+
+void bind_tokenizer_weights(const ModelConfig& c, WeightBinder* binder, TokenizerWeights* w) {
+  Walker k{binder, Namer()};
+  const int64_t d = c.vit_dim, C = c.c_bev, P = c.tok_patch;
+  w->patch_embed = k.lin("img_backbone.patch_embed.proj", d, 3, 16, 16);
+  w->pos_embed = k.t("img_backbone.pos_embed", 1, cfg_np(c), d);
+  for (unsigned i = 0; i < c.vit_depth && i < kMaxVitDepth; ++i) {
+    VitBlockW& bw = w->blocks[i];
+    bw.norm1 = k.norm(k.name("img_backbone.blocks.%u.norm1", i), d);
+    bw.qkv = k.lin(k.name("img_backbone.blocks.%u.attn.qkv", i), 3 * d, d);
+    bw.proj = k.lin(k.name("img_backbone.blocks.%u.attn.proj", i), d, d);
+    bw.norm2 = k.norm(k.name("img_backbone.blocks.%u.norm2", i), d);
+    bw.fc1 = k.lin(k.name("img_backbone.blocks.%u.mlp.fc1", i), c.vit_mlp, d);
+    bw.fc2 = k.lin(k.name("img_backbone.blocks.%u.mlp.fc2", i), d, c.vit_mlp);
+  }
+  for (unsigned l = 0; l < 3; ++l) w->lateral[l] = k.lin(k.name("img_neck.lateral_convs.%u.conv", l), C, d, 1, 1);
+  for (unsigned l = 0; l < 4; ++l) w->fpn[l] = k.lin(k.name("img_neck.fpn_convs.%u.conv", l), C, C, 3, 3);
+  w->bev_embedding = k.t("bev_embedding.weight", cfg_bev_cells(c), C);
+  w->bev_pos_proj = k.lin("bev_pos_proj", C, 4 * c.pos_freqs);
+  w->cams_embeds = k.t("transformer.cams_embeds", c.n_cams, C);
+  w->level_embeds = k.t("transformer.level_embeds", kFpnLevels, C);
+  const int64_t sa = c.sa_heads * c.sa_points, ca = c.ca_heads * c.ca_levels * c.ca_points;
+  for (unsigned i = 0; i < c.enc_layers && i < kMaxEncLayers; ++i) {
+    EncLayerW& e = w->layers[i];
+    e.sa_offsets = k.lin(k.name("encoder.layers.%u.attentions.0.sampling_offsets", i), 2 * sa, C);
+    e.sa_weights = k.lin(k.name("encoder.layers.%u.attentions.0.attention_weights", i), sa, C);
+    e.sa_value = k.lin(k.name("encoder.layers.%u.attentions.0.value_proj", i), C, C);
+    e.sa_output = k.lin(k.name("encoder.layers.%u.attentions.0.output_proj", i), C, C);
+    e.ca_offsets = k.lin(k.name("encoder.layers.%u.attentions.1.deformable_attention.sampling_offsets", i), 2 * ca, C);
+    e.ca_weights = k.lin(k.name("encoder.layers.%u.attentions.1.deformable_attention.attention_weights", i), ca, C);
+    e.ca_value = k.lin(k.name("encoder.layers.%u.attentions.1.deformable_attention.value_proj", i), C, C);
+    e.ca_output = k.lin(k.name("encoder.layers.%u.attentions.1.output_proj", i), C, C);
+    for (unsigned n = 0; n < 3; ++n) e.norms[n] = k.norm(k.name("encoder.layers.%u.norms.%u", i, n), C);
+    e.ffn1 = k.lin(k.name("encoder.layers.%u.ffns.0.layers.0.0", i), c.ffn_dim, C);
+    e.ffn2 = k.lin(k.name("encoder.layers.%u.ffns.0.layers.1", i), C, c.ffn_dim);
+  }
+  w->patchify = k.lin("patchify.proj", c.c_tok, C, P, P);
+}
+
+namespace {
+
+class ModelBinder final : public WeightBinder {
+ public:
+  explicit ModelBinder(const ModelFile& m) : model_(m) {}
+
+  const float* bind(const char* name, int ndim, const int64_t* shape) override {
+    ++bound_;
+    const DtmTensor* t = model_.find(name);
+    if (t == nullptr) return fail(make_status(StatusCode::kMissingTensor, "model file has no tensor '%s'", name));
+    if (t->dtype != static_cast<uint32_t>(DType::kF32))
+      return fail(make_status(StatusCode::kUnsupported, "tensor '%s' is %s; this runtime build reads f32 only", name,
+                              dtype_traits(static_cast<DType>(t->dtype)).name));
+    bool same = static_cast<int>(t->ndim) == ndim;
+    for (int i = 0; same && i < ndim; ++i) same = t->shape[i] == static_cast<uint64_t>(shape[i]);
+    if (!same) {
+      char want[64], got[64];
+      format_shape(want, sizeof want, ndim, shape);
+      int64_t g[kDtmMaxDims];
+      for (uint32_t i = 0; i < t->ndim; ++i) g[i] = t->shape[i];
+      format_shape(got, sizeof got, static_cast<int>(t->ndim), g);
+      return fail(make_status(StatusCode::kShapeMismatch, "tensor '%s' has shape %s, the config (%s) needs %s", name,
+                              got, model_.config.preset, want));
+    }
+    return static_cast<const float*>(model_.payload(*t));
+  }
+
+  Status finish() const {
+    if (!status_.ok()) return status_;
+    if (bound_ != model_.n_tensors)
+      return make_status(StatusCode::kBadModelFile, "model file has %u tensors, the config uses %u", model_.n_tensors,
+                         bound_);
+    return Status::Ok();
+  }
+
+ private:
+  const float* fail(const Status& st) {
+    if (status_.ok()) status_ = st;
+    return nullptr;
+  }
+  static void format_shape(char* buf, size_t n, int ndim, const int64_t* s) {
+    int used = std::snprintf(buf, n, "[");
+    for (int i = 0; i < ndim && used > 0 && static_cast<size_t>(used) < n; ++i)
+      used += std::snprintf(buf + used, n - static_cast<size_t>(used), i ? ", %lld" : "%lld",
+                            static_cast<long long>(s[i]));
+    if (used > 0 && static_cast<size_t>(used) < n) std::snprintf(buf + used, n - static_cast<size_t>(used), "]");
+  }
+
+  const ModelFile& model_;
+  Status status_;
+  uint32_t bound_ = 0;
+};
+
+}  // namespace
+
+Status bind_from_model(const ModelFile& model, TokenizerWeights* out) {
+  if (model.config.vit_depth > kMaxVitDepth || model.config.enc_layers > kMaxEncLayers)
+    return make_status(StatusCode::kUnsupported, "config too deep for this build");
+  ModelBinder binder(model);
+  bind_tokenizer_weights(model.config, &binder, out);
+  return binder.finish();
+}
+
+}  // namespace dtrt

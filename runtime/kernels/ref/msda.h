@@ -1,0 +1,30 @@
+// Reference multi-scale deformable attention (fp32, scalar), with the semantics of mmcv's
+// multi_scale_deformable_attn_pytorch (DESIGN.md §3):
+//   value [n_keys, heads, hd]: levels concatenated (level_start), each level row-major (y, x);
+//   loc   [nq, heads, L, P, 2]: (x, y) normalised to [0, 1] per level;
+//   aw    [nq, heads, L, P]:    attention weights (already softmaxed by the caller);
+//   out   [nq, heads·hd]:       Σ_{l,p} aw · bilinear(value_l, x·W_l − 0.5, y·H_l − 0.5),
+//          zero padding outside the map, align_corners = False.
+// With accumulate, the result is added to out (spatial cross-attention sums cameras).
+#pragma once
+#include <cstdint>
+
+namespace dtrt {
+namespace ref {
+
+struct MsdaLevels {
+  int L;
+  const int32_t* hw;     // [L][2]: (H_l, W_l)
+  const int64_t* start;  // [L]: first key of level l
+};
+
+// Adds w · bilinear(value map, px, py) to acc[hd]; the map is [H, W] of rows `ld`
+// floats apart, each tap reading hd contiguous floats. px, py in pixels.
+void bilinear_accumulate_f32(const float* map, int64_t H, int64_t W, int64_t ld, int64_t hd, float px, float py,
+                             float w, float* acc);
+
+void msda_f32(const float* value, const MsdaLevels& levels, int64_t heads, int64_t hd, const float* loc,
+              const float* aw, int64_t nq, int64_t P, float* out, bool accumulate);
+
+}  // namespace ref
+}  // namespace dtrt

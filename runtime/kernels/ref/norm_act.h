@@ -1,0 +1,21 @@
+// Reference elementwise and row kernels (fp32, scalar):
+//   layernorm_f32: per row of C, y = (x − mean)/sqrt(var + eps)·gamma + beta (biased variance,
+//                  PyTorch's F.layer_norm); x and y may alias.
+//   gelu_f32:      exact GELU, 0.5·x·(1 + erf(x/√2)), in place.
+//   relu_f32:      max(x, 0), in place.
+//   softmax_f32:   per row of n, numerically stable softmax, in place.
+#pragma once
+#include <cstdint>
+
+namespace dtrt {
+namespace ref {
+
+void layernorm_f32(const float* x, int64_t rows, int64_t C, const float* gamma, const float* beta, float eps,
+                   float* y);
+void gelu_f32(float* x, int64_t n);
+void relu_f32(float* x, int64_t n);
+void softmax_f32(float* x, int64_t rows, int64_t n);
+void add_f32(const float* a, const float* b, float* y, int64_t n);  // y = a + b (may alias)
+
+}  // namespace ref
+}  // namespace dtrt
