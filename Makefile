@@ -8,7 +8,8 @@ CXX      ?= g++
 BUILD    ?= build
 OPT      ?= -O2
 CXXSTD   := -std=c++17
-WARN     := -Wall -Wextra -Wvla -Wshadow
+EXTRA_WARN ?= -Werror
+WARN     := -Wall -Wextra -Wvla -Wshadow $(EXTRA_WARN)
 INCLUDES := -I. -isystem /usr/include/eigen3
 CXXFLAGS ?=
 CXXFLAGS += $(CXXSTD) $(OPT) -g $(WARN) $(INCLUDES) -MMD -MP

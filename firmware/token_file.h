@@ -35,8 +35,9 @@ static_assert(sizeof(TokenFileHeader) == 64, "TokenFileHeader is a file format")
 size_t token_payload_bytes(const TokenFileHeader& h);
 
 // Every field: magic, version, header_bytes, dtype (F32/BF16/I8), scale, grid 32×32,
-// channels in [1, 65536], camera_valid bits below kMaxCams, reserved zero. kBadModelFile
-// or kUnsupported (dtype) with a message naming the field.
+// channels in [1, 65536], camera_valid bits below kMaxCams, reserved zero. Returns
+// kInvalidArgument (malformed) or kUnsupported (newer version, non-token dtype) with a
+// message naming the field; file readers add kIoError and kShapeMismatch (channels).
 Status validate_token_header(const TokenFileHeader& h);
 
 // Explicit little-endian (de)serialisation of the 64 header bytes.

@@ -227,7 +227,7 @@ Status Tokenizer::plan(const ModelConfig& cfg, const TokenizerOptions& opts) {
 }
 
 Status required_arena_bytes(const ModelConfig& cfg, const TokenizerOptions& opts, size_t* out) {
-  static Tokenizer t;  // ~100 KB: too big for an ECU stack
+  Tokenizer t;  // sizeof(Tokenizer) of stack; on a small ECU stack call plan() on your own instance
   DTRT_RETURN_IF_ERROR(t.plan(cfg, opts));
   *out = t.required_arena_bytes();
   return Status::Ok();

@@ -3,7 +3,7 @@
 // the config; every intermediate tensor and every node's scratch is a buffer with a
 // lifetime in node steps, placed by the static planner into the caller's arena.
 //
-//   Tokenizer tok;                                  // ~100 KB of fixed tables; static is fine
+//   static Tokenizer tok;                           // ~60 KB of fixed tables
 //   tok.plan(cfg, opts);  n = tok.required_arena_bytes();
 //   tok.init(model, rig, arena, n, opts);           // binds weights, precomputes geometry
 //   fill tok.input() [n_cams][3][H][W];  tok.run();  read tok.scene_tokens() [32][32][c_tok]
@@ -139,7 +139,9 @@ class Tokenizer {
   int64_t* level_start_ = nullptr;  // [4]
 };
 
-// Convenience: arena bytes that init() will need for this config.
+// Convenience: arena bytes that init() will need for this config. Plans on a Tokenizer
+// on the stack (sizeof(Tokenizer), about 60 KB); on a small ECU stack, call plan() and
+// required_arena_bytes() on the instance you will init instead.
 Status required_arena_bytes(const ModelConfig& cfg, const TokenizerOptions& opts, size_t* out);
 
 }  // namespace dtrt

@@ -7,10 +7,12 @@
 Every tensor of REF that OURS also has is compared: shapes must be equal, neither may hold
 NaN/Inf, and max|a-b| <= 1e-4 * max|b| + 1e-5 (docs/model.md, "Stage outputs").
 Required names must be in both files; the default set is image_features.0..2, fpn.0..3,
-bev.layer{i} for every layer REF has, and scene_tokens. --require replaces that set.
+bev.layer{i} for every layer REF has (and every i < enc_layers when REF's __metadata__ has the
+config, as run_reference.py writes it), and scene_tokens. --require replaces that set.
 Prints one line per stage and `golden: N passed, M failed`; exits 1 if anything failed.
 """
 import argparse
+import json
 import os
 import re
 import sys
@@ -23,10 +25,14 @@ import safetensors_io  # noqa: E402
 REL_TOL, ABS_TOL = 1e-4, 1e-5
 
 
-def default_required(ref_names):
+def default_required(ref_names, ref_meta):
     names = [f"image_features.{k}" for k in range(3)] + [f"fpn.{l}" for l in range(4)]
-    layers = sorted(int(m.group(1)) for n in ref_names if (m := re.fullmatch(r"bev\.layer(\d+)", n)))
-    return names + [f"bev.layer{i}" for i in layers] + ["scene_tokens"]
+    layers = {int(m.group(1)) for n in ref_names if (m := re.fullmatch(r"bev\.layer(\d+)", n))}
+    try:  # run_reference.py stores the config: then every encoder layer is required
+        layers |= set(range(int(json.loads(ref_meta["config"])["enc_layers"])))
+    except (KeyError, ValueError, TypeError):
+        pass
+    return names + [f"bev.layer{i}" for i in sorted(layers)] + ["scene_tokens"]
 
 
 def main(argv=None):
@@ -37,17 +43,17 @@ def main(argv=None):
                     help="comma-separated names that must be in both files (replaces the default set)")
     args = ap.parse_args(argv)
 
-    files = {}
+    files, metas = {}, {}
     for what, path in (("ours", args.ours), ("ref", args.ref)):
         try:
-            files[what], _ = safetensors_io.load(path)
+            files[what], metas[what] = safetensors_io.load(path)
         except (OSError, ValueError) as e:
             print(f"compare_stages: cannot read --{what} {path}: {e}", file=sys.stderr)
             print("golden: 0 passed, 1 failed")
             return 1
     ours, ref = files["ours"], files["ref"]
     required = ([n for n in args.require.split(",") if n] if args.require is not None
-                else default_required(ref))
+                else default_required(ref, metas["ref"]))
 
     passed = failed = 0
     for name in required:

@@ -1,0 +1,128 @@
+#!/usr/bin/env python3
+"""Bad inputs through the real binaries: each must give a clear error and a non-zero exit,
+never a crash (signal), a hang (timeout) or output.
+
+  tests/bad_inputs/test_bad_inputs.py [BUILD_DIR]
+
+Model-file corruptions that the checksum would catch first are also made with the checksum
+recomputed, so that the field check itself must catch them."""
+import json, os, re, shutil, struct, subprocess, sys, tempfile
+
+BUILD = sys.argv[1] if len(sys.argv) > 1 else "build"
+RIG = "firmware/rigs/nuscenes6.json"
+HEADER = 64
+CONFIG_BYTES = 176
+ENTRY = 160
+results = []
+
+
+def fnv1a64(data: bytes) -> int:
+    h = 0xcbf29ce484222325
+    for b in data:
+        h = ((h ^ b) * 0x100000001b3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def reseal(buf: bytearray) -> bytearray:
+    struct.pack_into("<Q", buf, 56, fnv1a64(bytes(buf[HEADER:])))
+    return buf
+
+
+def run(args, timeout=120):
+    p = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    return p.returncode, p.stdout + p.stderr
+
+
+def expect_error(name, args, pattern):
+    try:
+        rc, out = run(args)
+    except subprocess.TimeoutExpired:
+        results.append((name, False, "timed out"))
+        return
+    msg = out.strip().splitlines()[-1] if out.strip() else ""
+    ok = rc > 0 and re.search(pattern, out, re.I) is not None  # rc < 0 would be a signal
+    results.append((name, ok, f"exit {rc}: {msg}"))
+
+
+def main():
+    work = tempfile.mkdtemp(prefix="dt-bad-")
+    try:
+        w, m = f"{work}/w.safetensors", f"{work}/m.dtm"
+        subprocess.run([f"{BUILD}/bin/dt-init", "--preset", "tiny", "--seed", "3", "--weights", w], check=True)
+        subprocess.run([f"{BUILD}/bin/dt-quant", "--precision", "fp32", w, "-o", m], check=True, capture_output=True)
+        good = bytearray(open(m, "rb").read())
+        drivetok = lambda model, rig=RIG, *extra: [f"{BUILD}/bin/drivetok", "--model", model, "--rig", rig,
+                                                   "--out", f"{work}/t.dtt", *extra]
+
+        def variant(name, data):
+            path = f"{work}/{name}.dtm"
+            open(path, "wb").write(bytes(data))
+            return path
+
+        rc, out = run(drivetok(m))
+        results.append(("valid model runs", rc == 0, out.strip().splitlines()[0] if out else ""))
+
+        expect_error("truncated model file", drivetok(variant("trunc", good[:-1])), r"truncated")
+        expect_error("model file cut to 10 bytes", drivetok(variant("short", good[:10])), r"too short")
+        bad = bytearray(good); bad[0:8] = b"NOTAMODL"
+        expect_error("wrong magic", drivetok(variant("magic", bad)), r"magic")
+        bad = bytearray(good); bad[len(bad) // 2] ^= 0x40
+        expect_error("corrupt payload byte", drivetok(variant("flip", bad)), r"checksum")
+
+        n_tensors = struct.unpack_from("<I", good, 28)[0]
+        table = struct.unpack_from("<Q", good, 32)[0]
+        names = [good[table + i * ENTRY: table + i * ENTRY + 96].split(b"\0")[0].decode() for i in range(n_tensors)]
+
+        # A config whose c_tok does not match the patchify weights: a shape mismatch.
+        bad = bytearray(good)
+        c_tok_off = HEADER + 16 + 4 * 17  # ModelConfig: preset[16], then u32 fields; c_tok is the 18th
+        assert struct.unpack_from("<I", bad, c_tok_off)[0] == 128
+        struct.pack_into("<I", bad, c_tok_off, 96)
+        expect_error("tensor shape does not match the config", drivetok(variant("shape", reseal(bad))),
+                     r"shape mismatch.*patchify\.proj")
+
+        # Drop the last table entry: the runtime must name the missing tensor.
+        bad = bytearray(good)
+        struct.pack_into("<I", bad, 28, n_tensors - 1)
+        expect_error("missing tensor", drivetok(variant("missing", reseal(bad))),
+                     r"missing tensor.*" + re.escape(names[-1]))
+
+        # Table entry whose payload runs past the data region.
+        bad = bytearray(good)
+        struct.pack_into("<Q", bad, table + 120, 1 << 40)
+        expect_error("tensor offset outside the file", drivetok(variant("offset", reseal(bad))), r"outside")
+
+        # Malformed rigs.
+        rig = json.load(open(RIG))
+        def rig_variant(name, mutate):
+            r = json.loads(json.dumps(rig)); mutate(r)
+            path = f"{work}/{name}.json"; json.dump(r, open(path, "w")); return path
+        expect_error("rig: K is 2x3", drivetok(m, rig_variant("k23", lambda r: r["cameras"][1].__setitem__("K", [[1, 0, 2], [0, 1, 2]]))), r"rig.*K")
+        expect_error("rig: 5 cameras for a 6-camera model", drivetok(m, rig_variant("five", lambda r: r["cameras"].pop())), r"camera")
+        expect_error("rig: missing translation", drivetok(m, rig_variant("notr", lambda r: r["cameras"][0].pop("translation"))), r"translation")
+        bad_json = f"{work}/bad.json"; open(bad_json, "w").write('{"name": "x", "cameras": [')
+        expect_error("rig: not JSON", drivetok(m, bad_json), r"rig")
+        expect_error("rig: file missing", drivetok(m, f"{work}/none.json"), r"cannot|no such")
+
+        # Arena one byte too small.
+        rc, out = run([f"{BUILD}/bin/dt-inspect", "--preset", "tiny", "--plan"])
+        need = int(re.search(r"arena\s+(\d+) B", out).group(1))
+        expect_error("arena one byte too small", drivetok(m, RIG, "--arena-bytes", str(need - 1)), r"arena too small")
+        rc, out = run(drivetok(m, RIG, "--arena-bytes", str(need)))
+        results.append(("arena of exactly required_arena_bytes runs", rc == 0, f"exit {rc}"))
+
+        # dt-quant on bad checkpoints.
+        expect_error("dt-quant: not a safetensors file", [f"{BUILD}/bin/dt-quant", "--precision", "fp32", m, "-o", f"{work}/x.dtm"], r"safetensors|header")
+        expect_error("dt-quant: unknown precision", [f"{BUILD}/bin/dt-quant", "--precision", "fp8", w, "-o", f"{work}/x.dtm"], r"precision")
+        expect_error("dt-quant: wrong preset for the weights", [f"{BUILD}/bin/dt-quant", "--precision", "fp32", "--preset", "ecu", w, "-o", f"{work}/x.dtm"], r"shape")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    for name, ok, detail in results:
+        print(f"{'PASS' if ok else 'FAIL'} {name}: {detail}")
+    failed = sum(1 for _, ok, _ in results if not ok)
+    print(f"bad-inputs: {len(results) - failed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The runtime library must not reference the heap or exceptions: nm -u lists every
+# symbol libdtrt.a needs from outside; any of these is a failure.
+set -u
+if [ "${1:-}" = "--selftest" ]; then
+  # Show that the check can fail: a library that calls malloc must be caught.
+  t=$(mktemp -d)
+  printf '#include <cstdlib>\nvoid* leak() { return std::malloc(4); }\n' > "$t/m.cc"
+  ${CXX:-g++} -c "$t/m.cc" -o "$t/m.o" && ar rcs "$t/libbad.a" "$t/m.o"
+  if "$0" "$t/libbad.a" > "$t/out" 2>&1; then echo "runtime-symbols selftest: FAIL (malloc not caught)"; rm -rf "$t"; exit 1; fi
+  grep -q malloc "$t/out" && echo "runtime-symbols selftest: PASS (a library calling malloc is rejected)"
+  rm -rf "$t"
+  exit 0
+fi
+lib=${1:-build/lib/libdtrt.a}
+[ -f "$lib" ] || { echo "runtime-symbols: $lib not built"; exit 1; }
+# Undefined in some member and defined in none: what the library takes from outside.
+undef=$(comm -23 <(nm -u -C "$lib" | sed -n 's/^ *U //p' | sort -u) \
+                 <(nm --defined-only -C "$lib" | sed -n 's/^[0-9a-f]* [A-Za-z] //p' | sort -u))
+bad=$(echo "$undef" | grep -E '^(malloc|calloc|realloc|free|aligned_alloc|posix_memalign|memalign|__cxa_throw|__cxa_allocate_exception|__cxa_begin_catch|__cxa_guard_acquire|_Unwind_Resume)$|^operator (new|delete)|^std::__throw' || true)
+echo "runtime-symbols: $lib takes $(echo "$undef" | wc -l) symbols from outside:"
+echo "$undef" | tr '\n' ' ' | fold -s -w 100 | sed 's/^/  /'
+echo
+if [ -n "$bad" ]; then
+  echo "runtime-symbols: FAIL, heap, exception or guarded-static symbols referenced:"
+  echo "$bad" | sed 's/^/  /'
+  exit 1
+fi
+echo "runtime-symbols: PASS (no malloc/calloc/realloc/free, operator new/delete, __cxa_throw, std::__throw_*)"

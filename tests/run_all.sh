@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# The whole suite, as `make test` runs it. Each entry is one named check; the last line
+# is "N passed, M failed". Exits non-zero when any check fails.
+#   tests/run_all.sh [BUILD_DIR]
+set -u
+build=${1:-build}
+py=/usr/bin/python3   # Debian's python3 with torch and numpy
+log=$(mktemp -d)
+trap 'rm -rf "$log"' EXIT
+passed=0; failed=0; failed_names=()
+
+check() {  # check NAME COMMAND...
+  local name=$1; shift
+  local t0=$SECONDS
+  if "$@" > "$log/out" 2>&1; then
+    passed=$((passed + 1)); printf 'PASS  %-34s (%ds)  %s\n' "$name" $((SECONDS - t0)) "$(tail -n 1 "$log/out")"
+  else
+    failed=$((failed + 1)); failed_names+=("$name")
+    printf 'FAIL  %-34s (%ds)\n' "$name" $((SECONDS - t0)); sed 's/^/      /' "$log/out" | tail -n 40
+  fi
+}
+
+work=$(mktemp -d); trap 'rm -rf "$log" "$work"' EXIT
+"$build/bin/dt-init" --preset tiny --seed 11 --weights "$work/w.safetensors" &&
+  "$build/bin/dt-quant" --precision fp32 "$work/w.safetensors" -o "$work/tiny.dtm" > /dev/null ||
+  { echo "could not make the tiny test model"; exit 1; }
+
+check "unit tests (gtest)"            "$build/bin/dt-unit-tests"
+check "golden tiny vs PyTorch"        tests/golden/run_golden.sh "$build" tiny 7
+check "golden tiny vs PyTorch, seed 2" tests/golden/run_golden.sh "$build" tiny 2
+check "dt-op vs mmcv semantics"       "$py" tests/ops/test_dt_op.py --dt-op "$build/bin/dt-op"
+check "PyTorch reference self-test"   "$py" tools/reference/selftest.py
+check "no heap calls in the runtime"  "$build/bin/dt-test-no-alloc" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
+check "runtime symbols (nm -u)"       tests/lib/check_runtime_symbols.sh "$build/lib/libdtrt.a"
+check "runtime symbols check can fail" tests/lib/check_runtime_symbols.sh --selftest
+check "bad inputs give clear errors"  "$py" tests/bad_inputs/test_bad_inputs.py "$build"
+check "warning-clean with clang -Werror" make --no-print-directory -s CXX=clang++ BUILD="$build/clang" \
+  EXTRA_WARN=-Werror "$build/clang/lib/libdtrt.a" "$build/clang/lib/libdthost.a"
+
+echo
+[ $failed -gt 0 ] && echo "failed: ${failed_names[*]}"
+echo "$passed passed, $failed failed"
+[ $failed -eq 0 ]

@@ -1,0 +1,225 @@
+#include "firmware/token_file.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace dtrt {
+namespace {
+
+using Bytes = std::vector<uint8_t>;
+
+TokenFileHeader f32_header(uint32_t channels) {
+  TokenFileHeader h;
+  h.frame_id = 0x0102030405060708ull;
+  h.capture_timestamp_ns = 1700000000123456789ull;
+  h.camera_valid = 0x3f;
+  h.channels = channels;
+  return h;
+}
+
+Bytes file_bytes(const TokenFileHeader& h, size_t payload) {
+  Bytes b(64 + payload);
+  encode_token_header(h, b.data());
+  for (size_t i = 0; i < payload; ++i) b[64 + i] = static_cast<uint8_t>(i * 7);
+  return b;
+}
+
+::testing::AssertionResult parse_fails(const Bytes& b, StatusCode code, const std::string& text,
+                                       uint32_t expect_channels = 0) {
+  TokenFileHeader h;
+  std::vector<uint8_t> data;
+  Status st = parse_token_file(b.data(), b.size(), &h, &data, expect_channels);
+  if (st.ok()) return ::testing::AssertionFailure() << "parsed OK, expected: " << text;
+  if (st.code != code)
+    return ::testing::AssertionFailure() << "code " << status_code_name(st.code) << ": " << st.message;
+  if (std::string(st.message).find(text) == std::string::npos)
+    return ::testing::AssertionFailure() << "message \"" << st.message << "\" lacks \"" << text << "\"";
+  return ::testing::AssertionSuccess();
+}
+
+TEST(TokenFile, HeaderLayoutIsFixed) {
+  static_assert(sizeof(TokenFileHeader) == 64, "");
+  TokenFileHeader h = f32_header(128);
+  uint8_t b[64];
+  encode_token_header(h, b);
+  EXPECT_EQ(std::memcmp(b, "DTTOKEN\0", 8), 0);
+  EXPECT_EQ(b[8], 1);    // version
+  EXPECT_EQ(b[12], 64);  // header_bytes
+  EXPECT_EQ(b[16], 0x08);  // frame_id, little-endian
+  EXPECT_EQ(b[23], 0x01);
+  EXPECT_EQ(b[32], 0x3f);  // camera_valid
+  EXPECT_EQ(b[36], 0);     // dtype F32
+  EXPECT_EQ(b[40] | b[41] << 8 | b[42] << 16 | b[43] << 24, 0x3f800000);  // scale 1.0f
+  EXPECT_EQ(b[44], 32);
+  EXPECT_EQ(b[48], 32);
+  EXPECT_EQ(b[52], 128);
+  EXPECT_EQ(b[53], 0);
+  // The in-memory struct matches the encoding on little-endian hosts (x86, aarch64).
+  EXPECT_EQ(std::memcmp(b, &h, 64), 0);
+}
+
+TEST(TokenFile, RoundTripF32File) {
+  const uint32_t C = 128;
+  std::vector<float> tok(32 * 32 * C);
+  for (size_t i = 0; i < tok.size(); ++i) tok[i] = static_cast<float>(i) * 0.25f - 100.0f;
+  TokenFileHeader h = f32_header(C);
+  const std::string path = ::testing::TempDir() + "dt_tokens.dtt";
+  Status st = write_token_file(path, h, tok.data());
+  ASSERT_TRUE(st.ok()) << st.message;
+  TokenFileHeader r;
+  std::vector<uint8_t> data;
+  st = read_token_file(path, &r, &data, C);
+  ASSERT_TRUE(st.ok()) << st.message;
+  EXPECT_EQ(r.frame_id, h.frame_id);
+  EXPECT_EQ(r.capture_timestamp_ns, h.capture_timestamp_ns);
+  EXPECT_EQ(r.camera_valid, 0x3fu);
+  EXPECT_EQ(r.dtype, static_cast<uint32_t>(DType::kF32));
+  EXPECT_EQ(r.scale, 1.0f);
+  EXPECT_EQ(r.grid_h, 32u);
+  EXPECT_EQ(r.grid_w, 32u);
+  EXPECT_EQ(r.channels, C);
+  ASSERT_EQ(data.size(), tok.size() * 4);
+  EXPECT_EQ(std::memcmp(data.data(), tok.data(), data.size()), 0);
+  FILE* tmp = std::fopen((path + ".tmp").c_str(), "rb");
+  EXPECT_EQ(tmp, nullptr) << "temporary file left behind";
+  if (tmp) std::fclose(tmp);
+
+  // Wrong channels for the model reading it.
+  st = read_token_file(path, &r, &data, 384);
+  EXPECT_EQ(st.code, StatusCode::kShapeMismatch);
+  EXPECT_NE(std::string(st.message).find("channels 128, expected 384"), std::string::npos) << st.message;
+  EXPECT_NE(std::string(st.message).find(path), std::string::npos) << st.message;
+  std::remove(path.c_str());
+}
+
+TEST(TokenFile, RoundTripI8AndBf16InMemory) {
+  TokenFileHeader h = f32_header(64);
+  h.dtype = static_cast<uint32_t>(DType::kI8);
+  h.scale = 0.0125f;
+  Bytes b = file_bytes(h, 32 * 32 * 64);
+  TokenFileHeader r;
+  std::vector<uint8_t> data;
+  Status st = parse_token_file(b.data(), b.size(), &r, &data);
+  ASSERT_TRUE(st.ok()) << st.message;
+  EXPECT_EQ(r.scale, 0.0125f);
+  EXPECT_EQ(data.size(), 32u * 32 * 64);
+  EXPECT_EQ(token_payload_bytes(r), 32u * 32 * 64);
+  h.dtype = static_cast<uint32_t>(DType::kBF16);
+  h.scale = 1.0f;
+  b = file_bytes(h, 32 * 32 * 64 * 2);
+  EXPECT_TRUE(parse_token_file(b.data(), b.size(), &r, nullptr).ok());
+}
+
+TEST(TokenFile, WrongMagicAndVersion) {
+  TokenFileHeader h = f32_header(8);
+  Bytes b = file_bytes(h, 32 * 32 * 8 * 4);
+  Bytes bad = b;
+  bad[0] = 'X';
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "bad magic"));
+  bad = b;
+  bad[7] = 'X';  // the NUL is part of the magic
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "bad magic"));
+  bad = b;
+  bad[8] = 2;
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kUnsupported, "version 2"));
+  bad = b;
+  bad[8] = 0;
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "version 0"));
+  bad = b;
+  bad[12] = 128;
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "header_bytes 128"));
+}
+
+TEST(TokenFile, Truncated) {
+  TokenFileHeader h = f32_header(16);
+  Bytes b = file_bytes(h, 32 * 32 * 16 * 4);
+  for (size_t n : {size_t{0}, size_t{8}, size_t{63}}) {
+    Bytes t(b.begin(), b.begin() + static_cast<long>(n));
+    EXPECT_TRUE(parse_fails(t, StatusCode::kInvalidArgument, "truncated header")) << n;
+  }
+  Bytes t(b.begin(), b.end() - 1);
+  EXPECT_TRUE(parse_fails(t, StatusCode::kInvalidArgument, "truncated"));
+  Bytes longer = b;
+  longer.push_back(0);
+  EXPECT_TRUE(parse_fails(longer, StatusCode::kInvalidArgument, "extra bytes"));
+
+  // The same through files.
+  const std::string path = ::testing::TempDir() + "dt_tokens_trunc.dtt";
+  FILE* f = std::fopen(path.c_str(), "wb");
+  ASSERT_NE(f, nullptr);
+  std::fwrite(t.data(), 1, t.size(), f);
+  std::fclose(f);
+  TokenFileHeader r;
+  std::vector<uint8_t> data;
+  Status st = read_token_file(path, &r, &data);
+  EXPECT_EQ(st.code, StatusCode::kInvalidArgument);
+  EXPECT_NE(std::string(st.message).find("truncated"), std::string::npos) << st.message;
+  f = std::fopen(path.c_str(), "wb");
+  std::fwrite(longer.data(), 1, longer.size(), f);
+  std::fclose(f);
+  st = read_token_file(path, &r, &data);
+  EXPECT_NE(std::string(st.message).find("extra bytes"), std::string::npos) << st.message;
+  f = std::fopen(path.c_str(), "wb");
+  std::fwrite(b.data(), 1, 20, f);
+  std::fclose(f);
+  st = read_token_file(path, &r, &data);
+  EXPECT_NE(std::string(st.message).find("truncated header: 20 bytes"), std::string::npos) << st.message;
+  std::remove(path.c_str());
+  EXPECT_EQ(read_token_file("/nonexistent/x.dtt", &r, &data).code, StatusCode::kIoError);
+}
+
+TEST(TokenFile, WrongChannelsAndFields) {
+  TokenFileHeader h = f32_header(0);
+  EXPECT_TRUE(parse_fails(file_bytes(h, 0), StatusCode::kInvalidArgument, "channels 0 out of range"));
+  h = f32_header(128);  // header claims 128 channels, data holds 64
+  EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 64 * 4), StatusCode::kInvalidArgument, "truncated"));
+  h = f32_header(64);
+  EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 64 * 4), StatusCode::kShapeMismatch, "expected 128", 128));
+  h = f32_header(1u << 20);
+  EXPECT_TRUE(parse_fails(file_bytes(h, 0), StatusCode::kInvalidArgument, "out of range"));
+  h = f32_header(8);
+  h.grid_h = 16;
+  EXPECT_TRUE(parse_fails(file_bytes(h, 16 * 32 * 8 * 4), StatusCode::kInvalidArgument, "grid 16x32"));
+  h = f32_header(8);
+  h.dtype = 99;
+  EXPECT_TRUE(parse_fails(file_bytes(h, 0), StatusCode::kInvalidArgument, "unknown dtype 99"));
+  h.dtype = static_cast<uint32_t>(DType::kI64);
+  EXPECT_TRUE(parse_fails(file_bytes(h, 0), StatusCode::kUnsupported, "I64"));
+  h = f32_header(8);
+  h.scale = 0.5f;
+  EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 8 * 4), StatusCode::kInvalidArgument, "scale"));
+  h.dtype = static_cast<uint32_t>(DType::kI8);
+  h.scale = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 8), StatusCode::kInvalidArgument, "scale"));
+  h.scale = -1.0f;
+  EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 8), StatusCode::kInvalidArgument, "scale"));
+  h = f32_header(8);
+  h.camera_valid = 1u << 8;
+  EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 8 * 4), StatusCode::kInvalidArgument, "camera_valid"));
+  h = f32_header(8);
+  h.reserved[1] = 1;
+  EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 8 * 4), StatusCode::kInvalidArgument, "reserved"));
+  EXPECT_EQ(token_payload_bytes(h), 0u);
+}
+
+TEST(TokenFile, WriteRejectsBadHeaders) {
+  std::vector<float> tok(32 * 32 * 8);
+  TokenFileHeader h = f32_header(8);
+  h.magic[0] = 'x';
+  const std::string path = ::testing::TempDir() + "dt_never.dtt";
+  EXPECT_FALSE(write_token_file(path, h, tok.data()).ok());
+  h = f32_header(8);
+  EXPECT_FALSE(write_token_file(path, h, nullptr).ok());
+  EXPECT_EQ(write_token_file("/nonexistent/dir/x.dtt", h, tok.data()).code, StatusCode::kIoError);
+  FILE* f = std::fopen(path.c_str(), "rb");
+  EXPECT_EQ(f, nullptr);
+  if (f) std::fclose(f);
+}
+
+}  // namespace
+}  // namespace dtrt

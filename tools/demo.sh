@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# The main job on the embedded default: seeded `ecu` weights → model file → the frame loop
+# on a synthetic six-camera frame set → a scene-token file.
+#   tools/demo.sh [BUILD_DIR]        (PRESET=tiny|ecu|paper, FRAMES=N to change)
+set -euo pipefail
+build=${1:-build}
+preset=${PRESET:-ecu}
+frames=${FRAMES:-1}
+out="$build/demo"
+mkdir -p "$out"
+rig=firmware/rigs/nuscenes6.json
+echo "demo: preset $preset, rig $rig, $frames frame(s)"
+if [ ! -f "$out/$preset.dtm" ]; then
+  "$build/bin/dt-init" --preset "$preset" --seed 1 --weights "$out/$preset.safetensors"
+  "$build/bin/dt-quant" --precision fp32 "$out/$preset.safetensors" -o "$out/$preset.dtm"
+fi
+"$build/bin/dt-inspect" --plan-all
+"$build/bin/drivetok" --model "$out/$preset.dtm" --rig "$rig" --frames "$frames" --out "$out/tokens_$preset.dtt"
+echo "demo: scene tokens written to $out/tokens_$preset.dtt"

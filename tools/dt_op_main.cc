@@ -1,0 +1,156 @@
+// dt-op: runs one runtime kernel on tensors from a safetensors file, so users can
+// validate kernels against their own references. A stable interface:
+//   dt-op OP --in in.safetensors --out out.safetensors [--precision fp32]
+// OPs and their tensors (all f32 unless noted):
+//   msda       value [bs, n_keys, heads, hd], spatial_shapes i64 [L, 2] (H, W),
+//              sampling_locations [bs, nq, heads, L, P, 2], attention_weights [bs, nq, heads, L, P]
+//              → out [bs, nq, heads·hd]   (mmcv multi_scale_deformable_attn_pytorch)
+//   layernorm  x [..., C], weight [C], bias [C], optional eps [1] (default 1e-5) → out (shape of x)
+//   gemm       a [M, K], b [K, N], optional bias [N] → out [M, N] = a·b + bias
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "quant/safetensors.h"
+#include "runtime/kernels/ref/gemm.h"
+#include "runtime/kernels/ref/msda.h"
+#include "runtime/kernels/ref/norm_act.h"
+
+using namespace dtrt;
+
+namespace {
+
+struct Op {
+  const SafetensorsFile& in;
+  SafetensorsWriter out;
+  std::string error;
+
+  // A tensor of the given dtype and rank (-1: any rank ≥ 1); copies into aligned storage.
+  bool get(const char* name, DType dt, int rank, std::vector<int64_t>* shape, std::vector<uint8_t>* data,
+           bool optional = false) {
+    const SafeTensor* t = in.find(name);
+    if (t == nullptr) {
+      if (!optional) error = std::string("missing input tensor '") + name + "'";
+      return false;
+    }
+    if (t->dtype != dt) return fail(std::string("'") + name + "' must be " + dtype_traits(dt).name);
+    if ((rank >= 0 && static_cast<int>(t->shape.size()) != rank) || (rank < 0 && t->shape.empty()))
+      return fail(std::string("'") + name + "' has the wrong number of dimensions");
+    *shape = t->shape;
+    data->assign(t->data, t->data + t->nbytes);
+    return true;
+  }
+  bool fail(const std::string& e) {
+    error = e;
+    return false;
+  }
+};
+
+template <typename T>
+T* as(std::vector<uint8_t>& v) { return reinterpret_cast<T*>(v.data()); }
+
+bool run_msda(Op& op) {
+  std::vector<int64_t> vs, ss, ls, as_;
+  std::vector<uint8_t> value, shapes, loc, aw;
+  if (!op.get("value", DType::kF32, 4, &vs, &value) || !op.get("spatial_shapes", DType::kI64, 2, &ss, &shapes) ||
+      !op.get("sampling_locations", DType::kF32, 6, &ls, &loc) ||
+      !op.get("attention_weights", DType::kF32, 5, &as_, &aw))
+    return false;
+  const int64_t bs = vs[0], keys = vs[1], heads = vs[2], hd = vs[3], L = ss[0];
+  if (ss[1] != 2 || L < 1 || L > 16) return op.fail("spatial_shapes must be [L, 2] with 1 <= L <= 16");
+  const int64_t nq = ls[1], P = ls[4];
+  if (ls[0] != bs || ls[2] != heads || ls[3] != L || ls[5] != 2)
+    return op.fail("sampling_locations must be [bs, nq, heads, L, P, 2] matching value and spatial_shapes");
+  if (as_ != std::vector<int64_t>{bs, nq, heads, L, P})
+    return op.fail("attention_weights must be [bs, nq, heads, L, P]");
+  std::vector<int32_t> hw(static_cast<size_t>(2 * L));
+  std::vector<int64_t> start(static_cast<size_t>(L));
+  int64_t total = 0;
+  for (int64_t l = 0; l < L; ++l) {
+    const int64_t h = as<int64_t>(shapes)[2 * l], w = as<int64_t>(shapes)[2 * l + 1];
+    if (h < 1 || w < 1 || h > (1 << 20) || w > (1 << 20)) return op.fail("spatial_shapes entries must be >= 1");
+    hw[2 * l] = static_cast<int32_t>(h), hw[2 * l + 1] = static_cast<int32_t>(w);
+    start[l] = total;
+    total += h * w;
+  }
+  if (total != keys) return op.fail("value n_keys != sum of H*W over spatial_shapes");
+  std::vector<float> out(static_cast<size_t>(bs * nq * heads * hd));
+  const ref::MsdaLevels lv{static_cast<int>(L), hw.data(), start.data()};
+  for (int64_t b = 0; b < bs; ++b)
+    ref::msda_f32(as<float>(value) + b * keys * heads * hd, lv, heads, hd, as<float>(loc) + b * nq * heads * L * P * 2,
+                  as<float>(aw) + b * nq * heads * L * P, nq, P, out.data() + b * nq * heads * hd, false);
+  op.out.add("out", DType::kF32, {bs, nq, heads * hd}, out.data(), out.size() * sizeof(float));
+  return true;
+}
+
+bool run_layernorm(Op& op) {
+  std::vector<int64_t> xs, ws, bs, es;
+  std::vector<uint8_t> x, w, b, e;
+  if (!op.get("x", DType::kF32, -1, &xs, &x) || !op.get("weight", DType::kF32, 1, &ws, &w) ||
+      !op.get("bias", DType::kF32, 1, &bs, &b))
+    return false;
+  float eps = 1e-5f;
+  if (op.get("eps", DType::kF32, 1, &es, &e, true)) eps = as<float>(e)[0];
+  else if (!op.error.empty()) return false;
+  const int64_t C = xs.back();
+  if (ws[0] != C || bs[0] != C) return op.fail("weight and bias must be [C] with C = last dim of x");
+  const int64_t rows = C == 0 ? 0 : static_cast<int64_t>(x.size() / sizeof(float)) / C;
+  std::vector<float> out(x.size() / sizeof(float));
+  if (C > 0) ref::layernorm_f32(as<float>(x), rows, C, as<float>(w), as<float>(b), eps, out.data());
+  op.out.add("out", DType::kF32, xs, out.data(), out.size() * sizeof(float));
+  return true;
+}
+
+bool run_gemm(Op& op) {
+  std::vector<int64_t> as_, bs, cs;
+  std::vector<uint8_t> a, b, bias;
+  if (!op.get("a", DType::kF32, 2, &as_, &a) || !op.get("b", DType::kF32, 2, &bs, &b)) return false;
+  const int64_t M = as_[0], K = as_[1], N = bs[1];
+  if (bs[0] != K) return op.fail("a is [M, K] and b must be [K, N]");
+  const bool has_bias = op.get("bias", DType::kF32, 1, &cs, &bias, true);
+  if (!has_bias && !op.error.empty()) return false;
+  if (has_bias && cs[0] != N) return op.fail("bias must be [N]");
+  std::vector<float> out(static_cast<size_t>(M * N));
+  ref::gemm_f32(as<float>(a), as<float>(b), has_bias ? as<float>(bias) : nullptr, M, K, N, out.data());
+  op.out.add("out", DType::kF32, {M, N}, out.data(), out.size() * sizeof(float));
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) {
+    std::fprintf(stderr, "usage: dt-op {msda|layernorm|gemm} --in in.safetensors --out out.safetensors [--precision fp32]\n");
+    return 2;
+  }
+  const std::string name = argv[1];
+  std::string in_path, out_path, precision = "fp32";
+  for (int i = 2; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--in") in_path = argv[i + 1];
+    else if (a == "--out") out_path = argv[i + 1];
+    else if (a == "--precision") precision = argv[i + 1];
+    else { std::fprintf(stderr, "dt-op: unknown option %s\n", a.c_str()); return 2; }
+  }
+  if (in_path.empty() || out_path.empty() || argc % 2 != 0) {
+    std::fprintf(stderr, "dt-op: --in and --out are required\n");
+    return 2;
+  }
+  if (precision != "fp32") {
+    std::fprintf(stderr, "dt-op: precision '%s' is not implemented (fp32)\n", precision.c_str());
+    return 2;
+  }
+  SafetensorsFile in;
+  Status s = in.open(in_path);
+  if (!s.ok()) { std::fprintf(stderr, "dt-op: %s\n", s.message); return 1; }
+  Op op{in, SafetensorsWriter(), std::string()};
+  bool ok;
+  if (name == "msda") ok = run_msda(op);
+  else if (name == "layernorm") ok = run_layernorm(op);
+  else if (name == "gemm") ok = run_gemm(op);
+  else { std::fprintf(stderr, "dt-op: unknown op '%s' (msda, layernorm, gemm)\n", name.c_str()); return 2; }
+  if (!ok) { std::fprintf(stderr, "dt-op %s: %s\n", name.c_str(), op.error.c_str()); return 1; }
+  if (!(s = op.out.write(out_path)).ok()) { std::fprintf(stderr, "dt-op: %s\n", s.message); return 1; }
+  return 0;
+}
