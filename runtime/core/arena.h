@@ -32,7 +32,7 @@ class Arena {
   // What the caller must give so that an arena with these needs fits, whatever the
   // alignment of its base: the aligned sizes plus one alignment of slack.
   static size_t bytes_needed(size_t planned, size_t persistent) {
-    return align_up(planned) + persistent + kArenaAlign - 1;
+    return align_up(planned) + align_up(persistent) + kArenaAlign - 1;
   }
 
  private:

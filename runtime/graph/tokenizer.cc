@@ -21,28 +21,8 @@ constexpr float kLnEps = 1e-5f;
 // ---------------------------------------------------------------------------------------
 // Graph construction and planning
 
-int Tokenizer::add_buffer(const char* name, int ndim, const int64_t* shape) {
-  if (n_buffers_ >= kMaxBuffers) return -1;
-  Buffer& b = buffers_[n_buffers_];
-  std::memset(&b, 0, sizeof b);
-  std::snprintf(b.name, sizeof b.name, "%s", name);
-  b.ndim = ndim;
-  for (int i = 0; i < ndim; ++i) b.shape[i] = shape[i];
-  plan_[n_buffers_] = PlanBuffer{0, 1 << 30, -1, 0};
-  int64_t n = 1;
-  for (int i = 0; i < ndim; ++i) n *= shape[i];
-  plan_[n_buffers_].bytes = static_cast<size_t>(n) * sizeof(float);
-  return n_buffers_++;
-}
-
-int Tokenizer::add_buffer(const char* name, int64_t d0, int64_t d1, int64_t d2, int64_t d3) {
-  const int64_t s[4] = {d0, d1, d2, d3};
-  const int ndim = d1 == 0 ? 1 : d2 == 0 ? 2 : d3 == 0 ? 3 : 4;
-  return add_buffer(name, ndim, s);
-}
-
 int Tokenizer::add_node(Op op, int in0, int in1, int out, size_t scratch_floats, int index) {
-  if (n_nodes_ >= kMaxNodes || out < 0 || n_buffers_ >= kMaxBuffers) return -1;
+  if (n_nodes_ >= kMaxNodes || out < 0 || mem_.full()) return -1;
   const int step = n_nodes_;
   Node& n = nodes_[n_nodes_++];
   n.op = op;
@@ -55,7 +35,7 @@ int Tokenizer::add_node(Op op, int in0, int in1, int out, size_t scratch_floats,
   if (scratch_floats > 0) {
     char name[40];
     std::snprintf(name, sizeof name, "scratch.%d", step);
-    n.scratch = static_cast<int16_t>(add_buffer(name, static_cast<int64_t>(scratch_floats)));
+    n.scratch = static_cast<int16_t>(mem_.add(name, static_cast<int64_t>(scratch_floats)));
   }
   return step;
 }
@@ -64,7 +44,7 @@ void Tokenizer::add_stage(const char* name, int buffer) {
   if (n_stages_ >= kMaxStages || buffer < 0) return;
   std::snprintf(stages_[n_stages_].name, sizeof stages_[n_stages_].name, "%s", name);
   stages_[n_stages_].buffer = buffer;
-  buffers_[buffer].keep = buffers_[buffer].keep || opts_.keep_stages;
+  if (opts_.keep_stages) mem_.keep(buffer);
   ++n_stages_;
 }
 
@@ -75,13 +55,13 @@ Status Tokenizer::build_graph() {
   char name[40];
 
   // Image encoder.
-  in_images_ = add_buffer("input.images", cams, 3, c.img_h, c.img_w);
-  int x = add_buffer("vit.patch_embed", cams, hp, wp, d);
+  in_images_ = mem_.add("input.images", cams, 3, c.img_h, c.img_w);
+  int x = mem_.add("vit.patch_embed", cams, hp, wp, d);
   add_node(Op::kPatchEmbed, in_images_, -1, x, static_cast<size_t>(np) * 768, 0);
   int feats[3] = {-1, -1, -1};
   for (uint32_t i = 0; i < c.vit_depth; ++i) {
     std::snprintf(name, sizeof name, "vit.block%u", i);
-    const int y = add_buffer(name, cams, hp, wp, d);
+    const int y = mem_.add(name, cams, hp, wp, d);
     const size_t scratch = static_cast<size_t>(T * 4 * d + kRows * (2 * d + c.vit_mlp) + np);
     add_node(Op::kVitBlock, x, -1, y, scratch, static_cast<int>(i));
     for (int k = 0; k < 3; ++k)
@@ -96,26 +76,26 @@ Status Tokenizer::build_graph() {
   // Feature pyramid.
   uint32_t lh[4], lw[4];
   for (uint32_t l = 0; l < 4; ++l) fpn_level_shape(c, l, &lh[l], &lw[l]);
-  const int c0 = add_buffer("fpn.c0", cams, lh[0], lw[0], d);
+  const int c0 = mem_.add("fpn.c0", cams, lh[0], lw[0], d);
   add_node(Op::kUpsample2x, feats[0], -1, c0, 0, 0);
-  const int c2 = add_buffer("fpn.c2", cams, lh[2], lw[2], d);
+  const int c2 = mem_.add("fpn.c2", cams, lh[2], lw[2], d);
   add_node(Op::kMaxPool, feats[2], -1, c2, 0, 0);
   const int cin[3] = {c0, feats[1], c2};
   int lat[3];
   for (int l = 0; l < 3; ++l) {
     std::snprintf(name, sizeof name, "fpn.lateral%d", l);
-    lat[l] = add_buffer(name, cams, lh[l], lw[l], C);
+    lat[l] = mem_.add(name, cams, lh[l], lw[l], C);
     add_node(Op::kConv, cin[l], -1, lat[l], 0, l);  // conv 0..2: laterals
   }
-  const int p1 = add_buffer("fpn.p1", cams, lh[1], lw[1], C);
+  const int p1 = mem_.add("fpn.p1", cams, lh[1], lw[1], C);
   add_node(Op::kUpsampleAdd, lat[1], lat[2], p1, 0, 0);
-  const int p0 = add_buffer("fpn.p0", cams, lh[0], lw[0], C);
+  const int p0 = mem_.add("fpn.p0", cams, lh[0], lw[0], C);
   add_node(Op::kUpsampleAdd, lat[0], p1, p0, 0, 0);
   const int pin[3] = {p0, p1, lat[2]};
   int outs[4];
   for (int l = 0; l < 4; ++l) {
     std::snprintf(name, sizeof name, "fpn.%d", l);
-    outs[l] = add_buffer(name, cams, lh[l], lw[l], C);
+    outs[l] = mem_.add(name, cams, lh[l], lw[l], C);
     add_node(Op::kConv, l < 3 ? pin[l] : outs[2], -1, outs[l], 0, 3 + l);  // conv 3..6: fpn_convs
     add_stage(name, outs[l]);
   }
@@ -123,47 +103,46 @@ Status Tokenizer::build_graph() {
   // Value maps of the spatial cross-attention: FPN levels + camera/level embeddings.
   int64_t keys = 0;
   for (int l = 0; l < 4; ++l) keys += static_cast<int64_t>(lh[l]) * lw[l];
-  const int vin = add_buffer("bev.value_input", cams, keys, C);
+  const int vin = mem_.add("bev.value_input", cams, keys, C);
   add_node(Op::kValueInput, outs[0], outs[1], vin, 0, 0);
   nodes_[n_nodes_ - 1].in[2] = static_cast<int16_t>(outs[2]);
   nodes_[n_nodes_ - 1].in[3] = static_cast<int16_t>(outs[3]);
 
   // BEV encoder layers.
-  bev_query0_ = add_buffer("bev.query0", N, C);
-  buffers_[bev_query0_].external = true;  // the bev_embedding weight itself
-  plan_[bev_query0_].bytes = 0;
+  const int64_t query_shape[2] = {N, C};
+  bev_query0_ = mem_.add_external("bev.query0", 2, query_shape);  // the bev_embedding weight itself
   int q = bev_query0_;
   const int64_t sa_hp = c.sa_heads * c.sa_points, ca_hlp = c.ca_heads * c.ca_levels * c.ca_points;
   for (uint32_t i = 0; i < c.enc_layers; ++i) {
     std::snprintf(name, sizeof name, "bev.layer%u.value", i);
-    const int v = add_buffer(name, cams, keys, C);
+    const int v = mem_.add(name, cams, keys, C);
     add_node(Op::kValueProj, vin, -1, v, 0, static_cast<int>(i));
 
     std::snprintf(name, sizeof name, "bev.layer%u.sa", i);
-    const int sa = add_buffer(name, c.bev_h, c.bev_w, C);
+    const int sa = mem_.add(name, c.bev_h, c.bev_w, C);
     add_node(Op::kSelfAttn, q, -1, sa, static_cast<size_t>(N * C + kRows * (2 * C + 5 * sa_hp)), static_cast<int>(i));
     add_stage(name, sa);
 
     std::snprintf(name, sizeof name, "bev.layer%u.ca", i);
-    const int ca = add_buffer(name, c.bev_h, c.bev_w, C);
+    const int ca = mem_.add(name, c.bev_h, c.bev_w, C);
     add_node(Op::kCrossAttn, sa, v, ca, static_cast<size_t>(kRows * (2 * C + 3 * ca_hlp) + 2 * ca_hlp), static_cast<int>(i));
     add_stage(name, ca);
 
     std::snprintf(name, sizeof name, "bev.layer%u", i);
-    const int ffn = add_buffer(name, c.bev_h, c.bev_w, C);
+    const int ffn = mem_.add(name, c.bev_h, c.bev_w, C);
     add_node(Op::kFfn, ca, -1, ffn, static_cast<size_t>(kRows * c.ffn_dim), static_cast<int>(i));
     add_stage(name, ffn);
     q = ffn;
   }
 
   // Patchify to scene tokens.
-  out_tokens_ = add_buffer("scene_tokens", kTokGrid, kTokGrid, c.c_tok);
+  out_tokens_ = mem_.add("scene_tokens", kTokGrid, kTokGrid, c.c_tok);
   add_node(Op::kPatchify, q, -1, out_tokens_, static_cast<size_t>(C) * c.tok_patch * c.tok_patch, 0);
-  buffers_[out_tokens_].keep = true;
+  mem_.keep(out_tokens_);
   add_stage("scene_tokens", out_tokens_);
 
-  if (n_buffers_ >= kMaxBuffers || n_nodes_ >= kMaxNodes)
-    return make_status(StatusCode::kUnsupported, "graph too large for this build (%d buffers, %d nodes)", n_buffers_,
+  if (mem_.full() || n_nodes_ >= kMaxNodes)
+    return make_status(StatusCode::kUnsupported, "graph too large for this build (%d buffers, %d nodes)", mem_.count(),
                        n_nodes_);
   return Status::Ok();
 }
@@ -196,32 +175,23 @@ Status Tokenizer::plan(const ModelConfig& cfg, const TokenizerOptions& opts) {
     return make_status(StatusCode::kUnsupported, "config too deep for this build");
   cfg_ = cfg;
   opts_ = opts;
-  n_buffers_ = n_nodes_ = n_stages_ = 0;
+  mem_.clear();
+  n_nodes_ = n_stages_ = 0;
   DTRT_RETURN_IF_ERROR(build_graph());
-
   // Lifetimes from the node order: a buffer lives from its first to its last use.
   for (int s = 0; s < n_nodes_; ++s) {
     const Node& n = nodes_[s];
     const int used[6] = {n.in[0], n.in[1], n.in[2], n.in[3], n.out, n.scratch};
-    for (int b : used) {
-      if (b < 0) continue;
-      if (s < plan_[b].first) plan_[b].first = s;
-      if (s > plan_[b].last) plan_[b].last = s;
-    }
+    for (int b : used) mem_.use(b, s);
   }
-  for (int b = 0; b < n_buffers_; ++b) {
-    if (plan_[b].last < 0) plan_[b].first = plan_[b].last = 0;  // unused: harmless
-    if (buffers_[b].keep) plan_[b].last = n_nodes_ - 1;
-  }
+  DTRT_RETURN_IF_ERROR(mem_.plan(n_nodes_));
   summary_ = PlanSummary();
-  summary_.planned_bytes = plan_greedy(plan_, n_buffers_, planner_scratch_);
-  summary_.lower_bound = plan_lower_bound(plan_, n_buffers_);
+  summary_.planned_bytes = mem_.planned_bytes();
+  summary_.lower_bound = mem_.lower_bound();
   summary_.persistent_bytes = persistent_layout(nullptr);
   summary_.arena_bytes = Arena::bytes_needed(summary_.planned_bytes, summary_.persistent_bytes);
-  summary_.n_buffers = n_buffers_;
+  summary_.n_buffers = mem_.count();
   summary_.n_nodes = n_nodes_;
-  if (!plan_is_valid(plan_, n_buffers_, summary_.planned_bytes))
-    return make_status(StatusCode::kInternal, "memory plan has overlapping live buffers");
   planned_ = true;
   return Status::Ok();
 }
@@ -256,8 +226,8 @@ Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, s
   if (p == nullptr || !arena_.reserve_planned(summary_.planned_bytes))
     return make_status(StatusCode::kArenaTooSmall, "arena is %zu bytes, this model and rig need %zu", arena_bytes,
                        summary_.arena_bytes);
-  for (int b = 0; b < n_buffers_; ++b) buffers_[b].ptr = arena_.planned_base() + plan_[b].offset;
-  buffers_[bev_query0_].ptr = reinterpret_cast<uint8_t*>(const_cast<float*>(w_.bev_embedding));
+  mem_.bind(arena_.planned_base());
+  mem_.set_external(bev_query0_, w_.bev_embedding);
 
   ref_cam_ = reinterpret_cast<float*>(p + off[0]);
   vis_ = p + off[1];
@@ -290,23 +260,13 @@ Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, s
   return Status::Ok();
 }
 
-TensorView Tokenizer::input() const {
-  const Buffer& b = buffers_[in_images_];
-  return make_view(DType::kF32, b.ptr, b.ndim, b.shape);
-}
+TensorView Tokenizer::input() const { return mem_.view(in_images_); }
+TensorView Tokenizer::scene_tokens() const { return mem_.view(out_tokens_); }
+TensorView Tokenizer::stage(int i) const { return mem_.view(stages_[i].buffer); }
 
-TensorView Tokenizer::scene_tokens() const {
-  const Buffer& b = buffers_[out_tokens_];
-  return make_view(DType::kF32, b.ptr, b.ndim, b.shape);
-}
-
-TensorView Tokenizer::stage(int i) const {
-  const Buffer& b = buffers_[stages_[i].buffer];
-  return make_view(DType::kF32, b.ptr, b.ndim, b.shape);
-}
-
-Status Tokenizer::run() {
+Status Tokenizer::run(uint32_t camera_valid) {
   if (!ready_) return make_status(StatusCode::kInvalidArgument, "run() before a successful init()");
+  camera_valid_ = camera_valid;
   for (int s = 0; s < n_nodes_; ++s) exec(nodes_[s]);
   return Status::Ok();
 }
@@ -334,9 +294,9 @@ void Tokenizer::exec(const Node& n) {
     }
     case Op::kConv: return exec_conv(n);
     case Op::kUpsampleAdd: {
-      const Buffer& big = buffers_[n.in[0]];
-      const Buffer& small = buffers_[n.in[1]];
-      const int64_t H = big.shape[1], W = big.shape[2], h = small.shape[1], w = small.shape[2], C = big.shape[3];
+      const int big = n.in[0];
+      const int small = n.in[1];
+      const int64_t H = mem_.dim(big, 1), W = mem_.dim(big, 2), h = mem_.dim(small, 1), w = mem_.dim(small, 2), C = mem_.dim(big, 3);
       for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
         float* o = f(n.out) + cam * H * W * C;
         std::memcpy(o, f(n.in[0]) + cam * H * W * C, static_cast<size_t>(H * W * C) * sizeof(float));
@@ -347,8 +307,8 @@ void Tokenizer::exec(const Node& n) {
     case Op::kValueInput: return exec_value_input(n);
     case Op::kValueProj: {
       const LinearW& l = w_.layers[n.index].ca_value;
-      const Buffer& b = buffers_[n.out];
-      ref::linear_f32(f(n.in[0]), b.shape[0] * b.shape[1], c.c_bev, c.c_bev, l.w, l.b, c.c_bev, f(n.out), c.c_bev);
+      const int b = n.out;
+      ref::linear_f32(f(n.in[0]), mem_.dim(b, 0) * mem_.dim(b, 1), c.c_bev, c.c_bev, l.w, l.b, c.c_bev, f(n.out), c.c_bev);
       return;
     }
     case Op::kSelfAttn: return exec_self_attn(n);
@@ -421,12 +381,12 @@ void Tokenizer::exec_vit_block(const Node& n) {
 // (the last with stride 2).
 void Tokenizer::exec_conv(const Node& n) {
   const ModelConfig& c = cfg_;
-  const Buffer& in = buffers_[n.in[0]];
-  const Buffer& out = buffers_[n.out];
-  const int64_t H = in.shape[1], W = in.shape[2], Ci = in.shape[3], C = c.c_bev;
+  const int in = n.in[0];
+  const int out = n.out;
+  const int64_t H = mem_.dim(in, 1), W = mem_.dim(in, 2), Ci = mem_.dim(in, 3), C = c.c_bev;
   for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
     const float* src = f(n.in[0]) + cam * H * W * Ci;
-    float* dst = f(n.out) + cam * out.shape[1] * out.shape[2] * C;
+    float* dst = f(n.out) + cam * mem_.dim(out, 1) * mem_.dim(out, 2) * C;
     if (n.index < 3) {
       const LinearW& l = w_.lateral[n.index];
       ref::linear_f32(src, H * W, Ci, Ci, l.w, l.b, C, dst, C);
@@ -439,7 +399,7 @@ void Tokenizer::exec_conv(const Node& n) {
 
 void Tokenizer::exec_value_input(const Node& n) {
   const ModelConfig& c = cfg_;
-  const int64_t C = c.c_bev, keys = buffers_[n.out].shape[1];
+  const int64_t C = c.c_bev, keys = mem_.dim(n.out, 1);
   float* out = f(n.out);
   for (uint32_t cam = 0; cam < c.n_cams; ++cam)
     for (int l = 0; l < 4; ++l) {
@@ -499,7 +459,7 @@ void Tokenizer::exec_cross_attn(const Node& n) {
   const EncLayerW& e = w_.layers[n.index];
   const int64_t N = cfg_bev_cells(c), C = c.c_bev, H = c.ca_heads, L = c.ca_levels, P = c.ca_points;
   const int64_t Z = c.z_anchors, hd = C / H, HLP = H * L * P;
-  const int64_t keys = buffers_[n.in[1]].shape[1];
+  const int64_t keys = mem_.dim(n.in[1], 1);
   const float* query = f(n.in[0]);
   const float* value = f(n.in[1]);
   float* out = f(n.out);
@@ -519,7 +479,7 @@ void Tokenizer::exec_cross_attn(const Node& n) {
     for (uint32_t cam = 0; cam < c.n_cams; ++cam)
       for (int64_t i = 0; i < m; ++i) {
         const int64_t cell = r + i;
-        if (!vis_[cam * N + cell]) continue;
+        if (!vis_[cam * N + cell] || !(camera_valid_ >> cam & 1u)) continue;
         const float* ref_pts = ref_cam_ + (cam * N + cell) * Z * 2;  // [Z][2]
         for (int64_t h = 0; h < H; ++h)
           for (int64_t l = 0; l < L; ++l) {
@@ -534,7 +494,13 @@ void Tokenizer::exec_cross_attn(const Node& n) {
         ref::msda_f32(value + cam * keys * C, lv, H, hd, loc, aw + i * HLP, 1, P, slots + i * C, true);
       }
     for (int64_t i = 0; i < m; ++i) {
-      const float cnt = static_cast<float>(count_[r + i] > 0 ? count_[r + i] : 1);
+      // Cameras that see the cell and delivered this frame (count_ when all did).
+      uint32_t seen = count_[r + i];
+      if (camera_valid_ != 0xffffffffu) {
+        seen = 0;
+        for (uint32_t cam = 0; cam < c.n_cams; ++cam) seen += vis_[cam * N + r + i] & (camera_valid_ >> cam & 1u);
+      }
+      const float cnt = static_cast<float>(seen > 0 ? seen : 1);
       for (int64_t ch = 0; ch < C; ++ch) slots[i * C + ch] /= cnt;
     }
     ref::linear_f32(slots, m, C, C, e.ca_output.w, e.ca_output.b, C, out + r * C, C);

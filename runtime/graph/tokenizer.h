@@ -17,6 +17,7 @@
 #include "runtime/core/config.h"
 #include "runtime/core/model_file.h"
 #include "runtime/core/planner.h"
+#include "runtime/graph/graph_memory.h"
 #include "runtime/core/tensor.h"
 #include "runtime/geometry/rig.h"
 #include "runtime/graph/weights.h"
@@ -41,7 +42,6 @@ struct PlanSummary {
 
 class Tokenizer {
  public:
-  static constexpr int kMaxBuffers = 320;
   static constexpr int kMaxNodes = 160;
   static constexpr int kMaxStages = 3 + 4 + 3 * kMaxEncLayers + 1;
 
@@ -56,16 +56,19 @@ class Tokenizer {
               const TokenizerOptions& opts);
 
   TensorView input() const;         // [n_cams, 3, img_h, img_w]; fill before every run()
-  Status run();
+  // camera_valid: bit c set when camera c delivered this frame. A camera whose bit is clear
+  // is dropped from the visibility mask for this frame: no cell samples it, and the cells
+  // it saw are averaged over the cameras that remain (DESIGN.md §1, frame sync).
+  Status run(uint32_t camera_valid = 0xffffffffu);
   TensorView scene_tokens() const;  // [32, 32, c_tok]; valid until the next run()
 
   int stage_count() const { return n_stages_; }
   const char* stage_name(int i) const { return stages_[i].name; }
   TensorView stage(int i) const;  // valid after run() when keep_stages (else only scene_tokens)
 
-  int buffer_count() const { return n_buffers_; }
-  const char* buffer_name(int i) const { return buffers_[i].name; }
-  const PlanBuffer& buffer_plan(int i) const { return plan_[i]; }
+  int buffer_count() const { return mem_.count(); }
+  const char* buffer_name(int i) const { return mem_.name(i); }
+  const PlanBuffer& buffer_plan(int i) const { return mem_.plan_of(i); }
   const ModelConfig& config() const { return cfg_; }
 
  private:
@@ -80,27 +83,17 @@ class Tokenizer {
     int16_t scratch;  // -1 when the node needs none
     int16_t index;    // block / layer / conv number
   };
-  struct Buffer {
-    char name[40];
-    int ndim;
-    int64_t shape[4];  // f32 elements
-    bool external;     // lives outside the plan (a weight)
-    bool keep;         // alive until the end of the frame
-    uint8_t* ptr;
-  };
   struct Stage {
-    char name[32];
+    char name[40];
     int buffer;
   };
 
-  int add_buffer(const char* name, int ndim, const int64_t* shape);
-  int add_buffer(const char* name, int64_t d0, int64_t d1 = 0, int64_t d2 = 0, int64_t d3 = 0);
   int add_node(Op op, int in0, int in1, int out, size_t scratch_floats, int index);
   void add_stage(const char* name, int buffer);
   Status build_graph();
   size_t persistent_layout(size_t* offsets) const;  // returns total bytes
 
-  float* f(int buffer) const { return reinterpret_cast<float*>(buffers_[buffer].ptr); }
+  float* f(int buffer) const { return mem_.f32(buffer); }
   void exec(const Node& n);
   void exec_patch_embed(const Node& n);
   void exec_vit_block(const Node& n);
@@ -116,15 +109,13 @@ class Tokenizer {
   bool planned_ = false, ready_ = false;
   PlanSummary summary_{};
 
-  Buffer buffers_[kMaxBuffers];
-  PlanBuffer plan_[kMaxBuffers];
-  int32_t planner_scratch_[2 * kMaxBuffers];
-  int n_buffers_ = 0;
+  GraphMemory mem_;
   Node nodes_[kMaxNodes];
   int n_nodes_ = 0;
   Stage stages_[kMaxStages];
   int n_stages_ = 0;
   int in_images_ = -1, out_tokens_ = -1, bev_query0_ = -1;
+  uint32_t camera_valid_ = 0xffffffffu;  // of the frame being run
 
   // Bound at init.
   TokenizerWeights w_{};

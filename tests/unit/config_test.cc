@@ -1,0 +1,266 @@
+// Model presets and config validation (runtime/core/config.h) and the JSON form of the
+// config (quant/config_json.h), against the numbers of docs/model.md's preset table.
+#include "runtime/core/config.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+
+#include "quant/config_json.h"
+
+namespace dtrt {
+namespace {
+
+ModelConfig preset(const char* name) {
+  ModelConfig c;
+  std::memset(&c, 0x77, sizeof c);
+  EXPECT_TRUE(preset_config(name, &c)) << name;
+  return c;
+}
+
+// One row of docs/model.md's table.
+struct Row {
+  const char* name;
+  uint32_t img_h, img_w, d, depth, heads, out0, out1, out2, C, bev, enc, p, c_tok;
+  uint32_t dec_blocks, dec_dim, dec_heads;  // DESIGN.md §2
+};
+const Row kRows[] = {
+    {"tiny", 64, 176, 64, 4, 2, 0, 1, 3, 64, 64, 1, 2, 128, 2, 128, 4},
+    {"ecu", 256, 704, 384, 12, 6, 3, 7, 11, 256, 128, 3, 4, 384, 4, 384, 6},
+    {"paper", 256, 704, 768, 12, 12, 3, 7, 11, 256, 128, 6, 4, 768, 12, 768, 12},
+};
+
+TEST(Config, PresetsHaveTheDocumentedNumbers) {
+  for (const Row& r : kRows) {
+    SCOPED_TRACE(r.name);
+    const ModelConfig c = preset(r.name);
+    EXPECT_STREQ(c.preset, r.name);
+    EXPECT_EQ(c.n_cams, 6u);
+    EXPECT_EQ(c.img_h, r.img_h);
+    EXPECT_EQ(c.img_w, r.img_w);
+    EXPECT_EQ(c.vit_patch, 16u);
+    EXPECT_EQ(c.vit_dim, r.d);
+    EXPECT_EQ(c.vit_depth, r.depth);
+    EXPECT_EQ(c.vit_heads, r.heads);
+    EXPECT_EQ(c.vit_mlp, 4 * r.d);
+    EXPECT_EQ(c.vit_out_idx[0], r.out0);
+    EXPECT_EQ(c.vit_out_idx[1], r.out1);
+    EXPECT_EQ(c.vit_out_idx[2], r.out2);
+    EXPECT_EQ(c.c_bev, r.C);
+    EXPECT_EQ(c.bev_h, r.bev);
+    EXPECT_EQ(c.bev_w, r.bev);
+    EXPECT_EQ(c.enc_layers, r.enc);
+    EXPECT_EQ(c.ffn_dim, 2 * r.C);
+    EXPECT_EQ(c.tok_patch, r.p);
+    EXPECT_EQ(c.c_tok, r.c_tok);
+    EXPECT_EQ(c.bev_h, kTokGrid * c.tok_patch) << "scene tokens must be 32x32";
+    EXPECT_EQ(c.sa_heads, 8u);
+    EXPECT_EQ(c.sa_points, 4u);
+    EXPECT_EQ(c.ca_heads, 8u);
+    EXPECT_EQ(c.ca_levels, 4u);
+    EXPECT_EQ(c.ca_points, 8u);
+    EXPECT_EQ(c.z_anchors, 4u);
+    EXPECT_EQ(c.pos_freqs, 8u);
+    EXPECT_EQ(c.dec_blocks, r.dec_blocks);
+    EXPECT_EQ(c.dec_dim, r.dec_dim);
+    EXPECT_EQ(c.dec_heads, r.dec_heads);
+    const float pc[6] = {-51.2f, -51.2f, -5.0f, 51.2f, 51.2f, 3.0f};
+    for (int i = 0; i < 6; ++i) EXPECT_EQ(c.pc_range[i], pc[i]) << "pc_range[" << i << "]";
+    for (uint32_t v : c.reserved) EXPECT_EQ(v, 0u);
+    // The rest of the preset name is zero (the config is written to files byte by byte).
+    for (size_t i = std::strlen(c.preset); i < sizeof c.preset; ++i) EXPECT_EQ(c.preset[i], 0) << i;
+    // vit_out_idx = [depth/3 - 1, 2 depth/3 - 1, depth - 1].
+    EXPECT_EQ(c.vit_out_idx[0], c.vit_depth / 3 - 1);
+    EXPECT_EQ(c.vit_out_idx[1], 2 * c.vit_depth / 3 - 1);
+    EXPECT_EQ(c.vit_out_idx[2], c.vit_depth - 1);
+    Status st = validate_config(c);
+    EXPECT_TRUE(st.ok()) << st.message;
+  }
+}
+
+TEST(Config, UnknownPreset) {
+  ModelConfig c;
+  EXPECT_FALSE(preset_config("huge", &c));
+  EXPECT_FALSE(preset_config("", &c));
+  EXPECT_FALSE(preset_config("Tiny", &c));
+}
+
+TEST(Config, PatchGridAndFpnLevelShapes) {
+  struct Want {
+    const char* name;
+    uint32_t hp, wp;
+    uint32_t h[4], w[4];
+  };
+  const Want wants[] = {
+      {"tiny", 4, 11, {8, 4, 2, 1}, {22, 11, 5, 3}},
+      {"ecu", 16, 44, {32, 16, 8, 4}, {88, 44, 22, 11}},
+      {"paper", 16, 44, {32, 16, 8, 4}, {88, 44, 22, 11}},
+  };
+  for (const Want& want : wants) {
+    SCOPED_TRACE(want.name);
+    const ModelConfig c = preset(want.name);
+    EXPECT_EQ(cfg_hp(c), want.hp);
+    EXPECT_EQ(cfg_wp(c), want.wp);
+    EXPECT_EQ(cfg_np(c), want.hp * want.wp);
+    EXPECT_EQ(cfg_bev_cells(c), c.bev_h * c.bev_w);
+    for (uint32_t l = 0; l < 4; ++l) {
+      uint32_t h = 0, w = 0;
+      fpn_level_shape(c, l, &h, &w);
+      EXPECT_EQ(h, want.h[l]) << "level " << l;
+      EXPECT_EQ(w, want.w[l]) << "level " << l;
+    }
+  }
+  // Level 3 is a 3x3 stride-2 pad-1 conv of level 2: floor((H-1)/2)+1, also for odd sizes.
+  ModelConfig c = preset("tiny");
+  c.img_h = 80, c.img_w = 208;  // 5 x 13 patches: level 2 is 2 x 6, level 3 is 1 x 3
+  uint32_t h, w;
+  fpn_level_shape(c, 2, &h, &w);
+  EXPECT_EQ(h, 2u);
+  EXPECT_EQ(w, 6u);
+  fpn_level_shape(c, 3, &h, &w);
+  EXPECT_EQ(h, 1u);
+  EXPECT_EQ(w, 3u);
+}
+
+TEST(Config, JsonRoundTripIsExact) {
+  for (const char* name : {"tiny", "ecu", "paper"}) {
+    const ModelConfig c = preset(name);
+    const std::string json = config_to_json(c);
+    ModelConfig back;
+    std::memset(&back, 0x55, sizeof back);
+    Status st = config_from_json(json, &back);
+    ASSERT_TRUE(st.ok()) << name << ": " << st.message << "\n" << json;
+    EXPECT_EQ(std::memcmp(&back, &c, sizeof c), 0) << name << ": " << json;
+  }
+  // A custom config with floats that have no short decimal form.
+  ModelConfig c = preset("tiny");
+  std::memset(c.preset, 0, sizeof c.preset);
+  std::strcpy(c.preset, "custom-15chars!");
+  const float pc[6] = {-50.1f, -49.7f, -4.3f, 1.0f / 3.0f, 50.3f, 2.9f};
+  std::memcpy(c.pc_range, pc, sizeof pc);
+  c.pc_range[3] = std::nextafter(51.2f, 100.0f);
+  ASSERT_TRUE(validate_config(c).ok());
+  ModelConfig back;
+  Status st = config_from_json(config_to_json(c), &back);
+  ASSERT_TRUE(st.ok()) << st.message;
+  EXPECT_EQ(std::memcmp(&back, &c, sizeof c), 0) << config_to_json(c);
+}
+
+TEST(Config, JsonRejectsInvalidConfigsAndMissingFields) {
+  ModelConfig c = preset("tiny");
+  c.n_cams = 9;
+  ModelConfig out = preset("ecu");
+  const ModelConfig before = out;
+  Status st = config_from_json(config_to_json(c), &out);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(std::string(st.message).find("n_cams"), std::string::npos) << st.message;
+  EXPECT_EQ(std::memcmp(&out, &before, sizeof out), 0) << "output written on error";
+  // Drop one field.
+  std::string json = config_to_json(preset("tiny"));
+  const size_t at = json.find(", \"c_tok\": 128");
+  ASSERT_NE(at, std::string::npos) << json;
+  json.erase(at, std::strlen(", \"c_tok\": 128"));
+  st = config_from_json(json, &out);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(std::string(st.message).find("c_tok"), std::string::npos) << st.message;
+}
+
+::testing::AssertionResult rejects(const ModelConfig& c, const char* field) {
+  Status st = validate_config(c);
+  if (st.ok()) return ::testing::AssertionFailure() << "validated, expected an error naming " << field;
+  if (std::string(st.message).find(field) == std::string::npos)
+    return ::testing::AssertionFailure() << "message \"" << st.message << "\" does not name " << field;
+  return ::testing::AssertionSuccess();
+}
+
+TEST(Config, ValidateRejectsWithTheFieldNamed) {
+  ModelConfig c = preset("tiny");
+  c.vit_heads = 3;  // 64 % 3 != 0
+  EXPECT_TRUE(rejects(c, "vit_heads"));
+
+  c = preset("tiny");
+  c.img_h = 72;  // not a multiple of 16
+  EXPECT_TRUE(rejects(c, "img_h"));
+
+  c = preset("tiny");
+  c.img_w = 180;
+  EXPECT_TRUE(rejects(c, "img_w"));
+
+  c = preset("tiny");
+  c.tok_patch = 4;  // bev 64 would need p = 2 for 32x32 tokens
+  EXPECT_TRUE(rejects(c, "tok_patch"));
+  EXPECT_TRUE(rejects(c, "bev"));
+
+  c = preset("tiny");
+  c.bev_w = 32;  // not square
+  EXPECT_TRUE(rejects(c, "bev"));
+
+  c = preset("tiny");
+  c.ca_points = 6;  // not a multiple of z_anchors 4
+  EXPECT_TRUE(rejects(c, "ca_points"));
+
+  c = preset("tiny");
+  c.vit_out_idx[2] = 4;  // == depth
+  EXPECT_TRUE(rejects(c, "vit_out_idx"));
+  c = preset("ecu");
+  c.vit_out_idx[0] = 12;
+  EXPECT_TRUE(rejects(c, "vit_out_idx"));
+
+  for (int i = 0; i < 6; ++i) {
+    c = preset("tiny");
+    c.pc_range[i] = std::numeric_limits<float>::quiet_NaN();
+    EXPECT_TRUE(rejects(c, "pc_range")) << i;
+  }
+  c = preset("tiny");
+  c.pc_range[3] = std::numeric_limits<float>::infinity();
+  EXPECT_TRUE(rejects(c, "pc_range"));
+  c = preset("tiny");
+  c.pc_range[5] = c.pc_range[2];  // empty z range
+  EXPECT_TRUE(rejects(c, "pc_range"));
+
+  c = preset("tiny");
+  c.n_cams = 9;
+  EXPECT_TRUE(rejects(c, "n_cams"));
+  c.n_cams = 0;
+  EXPECT_TRUE(rejects(c, "n_cams"));
+  c.n_cams = 8;
+  EXPECT_TRUE(validate_config(c).ok()) << "8 cameras is the maximum, not past it";
+
+  c = preset("tiny");
+  c.ca_levels = 3;
+  EXPECT_TRUE(rejects(c, "ca_levels"));
+
+  c = preset("tiny");
+  c.ca_heads = 7;  // 64 % 7 != 0
+  EXPECT_TRUE(rejects(c, "ca_heads"));
+
+  c = preset("tiny");
+  c.vit_patch = 14;
+  EXPECT_TRUE(rejects(c, "vit_patch"));
+
+  c = preset("tiny");
+  c.preset[sizeof c.preset - 1] = 'x';
+  std::memset(c.preset, 'x', sizeof c.preset);
+  EXPECT_TRUE(rejects(c, "preset"));
+}
+
+TEST(Config, ValidateRejectsTokPatchThatWrapsAround) {
+  // 32 * tok_patch is computed in uint32: with tok_patch = 2^27 + 1 it wraps to 32, so a
+  // 32x32 BEV grid "matches" a patch size of 134217729 cells. The sizes do not fit
+  // together (32x32 tokens of 134217729x134217729 cells from a 32x32 grid); validation
+  // must reject it.
+  ModelConfig c = preset("tiny");
+  c.tok_patch = (1u << 27) + 1;
+  c.bev_h = c.bev_w = 32;
+  EXPECT_TRUE(rejects(c, "tok_patch"));
+  // 2^27 wraps to 0: a 0x0 BEV grid.
+  c.tok_patch = 1u << 27;
+  c.bev_h = c.bev_w = 0;
+  EXPECT_TRUE(rejects(c, "bev"));
+}
+
+}  // namespace
+}  // namespace dtrt
