@@ -2,10 +2,28 @@
 #   make            build the runtime library, tools, firmware and tests
 #   make test       install missing Debian packages, build, run the whole suite
 #   make demo       install missing Debian packages, build, run the tokenizer on a synthetic frame set
+#   make CROSS=aarch64-linux-gnu-   cross-build everything for an aarch64 ECU into build/aarch64
+#   make test SAN=address,undefined  the whole suite with sanitizers, built into build/san
 # Conventions: a file named *_main.cc is a program: dir/dt_foo_main.cc → build/bin/dt-foo.
+# Per-ISA kernels live in runtime/kernels/x86/ (built on x86 hosts, files *_avx2.cc and
+# *_avx512.cc get those ISA flags and are selected at run time) and runtime/kernels/arm/
+# (built for aarch64 with ARM_ARCH, selected at build time).
 
+CROSS    ?=
+SAN      ?=
+ifneq ($(CROSS),)
+CXX      := $(CROSS)g++
+AR       := $(CROSS)ar
+BUILD    ?= build/aarch64
+else ifneq ($(SAN),)
+BUILD    ?= build/san
+else
 CXX      ?= g++
 BUILD    ?= build
+endif
+AR       ?= ar
+TARGET_ARCH := $(shell $(CXX) -dumpmachine 2>/dev/null | cut -d- -f1)
+ARM_ARCH ?= armv8.2-a+dotprod+bf16
 OPT      ?= -O2
 CXXSTD   := -std=c++17
 EXTRA_WARN ?= -Werror
@@ -19,8 +37,21 @@ ifeq ($(findstring clang,$(shell $(CXX) --version 2>/dev/null)),)
 RT_FLAGS := $(filter-out -Wglobal-constructors,$(RT_FLAGS))
 endif
 LDLIBS   := -lpthread
+LDFLAGS  ?=
+ifneq ($(SAN),)
+CXXFLAGS += -fsanitize=$(SAN) -fno-omit-frame-pointer -fno-sanitize-recover=all
+LDFLAGS  += -fsanitize=$(SAN)
+endif
+ifeq ($(TARGET_ARCH),aarch64)
+CXXFLAGS += -march=$(ARM_ARCH)
+ISA_EXCLUDE := runtime/kernels/x86/%
+else
+ISA_EXCLUDE := runtime/kernels/arm/%
+endif
+X86_AVX2_FLAGS   := -mavx2 -mfma -mf16c
+X86_AVX512_FLAGS := -mavx512f -mavx512bw -mavx512vl -mavx512dq -mavx512vnni -mavx512bf16 -mfma -mf16c
 
-RT_SRCS    := $(shell find runtime -name '*.cc' | sort)
+RT_SRCS    := $(filter-out $(ISA_EXCLUDE),$(shell find runtime -name '*.cc' | sort))
 QUANT_SRCS := $(filter-out %_main.cc,$(wildcard quant/*.cc))
 FW_SRCS    := $(filter-out %_main.cc,$(wildcard firmware/*.cc))
 TOOL_SRCS  := $(filter-out %_main.cc,$(wildcard tools/common/*.cc))
@@ -42,7 +73,10 @@ all: $(LIB_RT) $(LIB_HOST) $(PROGRAMS) $(TESTPROGS) $(UNIT_BIN)
 
 $(BUILD)/obj/runtime/%.o: runtime/%.cc
 	@mkdir -p $(dir $@)
-	$(CXX) $(CXXFLAGS) $(RT_FLAGS) -c $< -o $@
+	$(CXX) $(CXXFLAGS) $(RT_FLAGS) $(ISA_FLAGS) -c $< -o $@
+
+$(BUILD)/obj/runtime/kernels/x86/%_avx2.o: ISA_FLAGS := $(X86_AVX2_FLAGS)
+$(BUILD)/obj/runtime/kernels/x86/%_avx512.o: ISA_FLAGS := $(X86_AVX512_FLAGS)
 
 $(BUILD)/obj/%.o: %.cc
 	@mkdir -p $(dir $@)
@@ -50,30 +84,51 @@ $(BUILD)/obj/%.o: %.cc
 
 $(LIB_RT): $(call obj,$(RT_SRCS))
 	@mkdir -p $(dir $@)
-	rm -f $@ && ar rcs $@ $^
+	rm -f $@ && $(AR) rcs $@ $^
 
 # Host-side code shared by the tools: safetensors I/O, rig files, synthetic frames, token files.
 $(LIB_HOST): $(call obj,$(QUANT_SRCS) $(FW_SRCS) $(TOOL_SRCS))
 	@mkdir -p $(dir $@)
-	rm -f $@ && ar rcs $@ $^
+	rm -f $@ && $(AR) rcs $@ $^
 
 define program_rule
 $(call bin_name,$(1)): $(call obj,$(1)) $(LIB_HOST) $(LIB_RT)
 	@mkdir -p $$(dir $$@)
-	$$(CXX) $$(CXXFLAGS) $$^ -o $$@ $$(LDLIBS)
+	$$(CXX) $$(CXXFLAGS) $$^ -o $$@ $$(LDFLAGS) $$(LDLIBS)
 endef
 $(foreach m,$(MAINS) $(TESTMAINS),$(eval $(call program_rule,$(m))))
 
-$(UNIT_BIN): $(call obj,$(UNIT_SRCS)) $(LIB_HOST) $(LIB_RT)
+# GoogleTest: the system library on the host; built from Debian's sources (/usr/src/googletest)
+# with the cross compiler for a cross build.
+ifneq ($(CROSS),)
+GTEST_DIR  := $(BUILD)/gtest
+GTEST_LIBS := $(GTEST_DIR)/libgtest_main.a $(GTEST_DIR)/libgtest.a
+$(GTEST_DIR)/libgtest.a $(GTEST_DIR)/libgtest_main.a:
+	@mkdir -p $(GTEST_DIR)
+	$(CXX) -std=c++17 -O2 -I/usr/src/googletest/googletest/include -I/usr/src/googletest/googletest \
+	  -c /usr/src/googletest/googletest/src/gtest-all.cc -o $(GTEST_DIR)/gtest-all.o
+	$(CXX) -std=c++17 -O2 -I/usr/src/googletest/googletest/include \
+	  -c /usr/src/googletest/googletest/src/gtest_main.cc -o $(GTEST_DIR)/gtest_main.o
+	$(AR) rcs $(GTEST_DIR)/libgtest.a $(GTEST_DIR)/gtest-all.o
+	$(AR) rcs $(GTEST_DIR)/libgtest_main.a $(GTEST_DIR)/gtest_main.o
+else
+GTEST_LIBS := -lgtest_main -lgtest
+endif
+
+$(UNIT_BIN): $(call obj,$(UNIT_SRCS)) $(LIB_HOST) $(LIB_RT) $(filter %.a,$(GTEST_LIBS))
 	@mkdir -p $(dir $@)
-	$(CXX) $(CXXFLAGS) $^ -o $@ -lgtest -lgtest_main $(LDLIBS)
+	$(CXX) $(CXXFLAGS) $(filter-out %.a,$^) $(LIB_HOST) $(LIB_RT) -o $@ $(GTEST_LIBS) $(LDFLAGS) $(LDLIBS)
 
 deps:
 	@tools/install-deps.sh
 
 test: deps
 	@$(MAKE) --no-print-directory all
-	@tests/run_all.sh $(BUILD)
+	@SAN=$(SAN) tests/run_all.sh $(BUILD)
+
+bench: deps
+	@$(MAKE) --no-print-directory all
+	@tools/bench.sh $(BUILD)
 
 demo: deps
 	@$(MAKE) --no-print-directory all

@@ -242,7 +242,6 @@ TEST(Config, ValidateRejectsWithTheFieldNamed) {
   EXPECT_TRUE(rejects(c, "vit_patch"));
 
   c = preset("tiny");
-  c.preset[sizeof c.preset - 1] = 'x';
   std::memset(c.preset, 'x', sizeof c.preset);
   EXPECT_TRUE(rejects(c, "preset"));
 }
