@@ -68,7 +68,7 @@ PROGRAMS  := $(foreach m,$(MAINS),$(call bin_name,$(m)))
 TESTPROGS := $(foreach m,$(TESTMAINS),$(call bin_name,$(m)))
 UNIT_BIN  := $(BUILD)/bin/dt-unit-tests
 
-.PHONY: all test demo deps clean bench
+.PHONY: all test demo deps clean bench cross test-aarch64 fuzz fuzz-targets soak
 all: $(LIB_RT) $(LIB_HOST) $(PROGRAMS) $(TESTPROGS) $(UNIT_BIN)
 
 $(BUILD)/obj/runtime/%.o: runtime/%.cc
@@ -133,6 +133,36 @@ bench: deps
 demo: deps
 	@$(MAKE) --no-print-directory all
 	@tools/demo.sh $(BUILD)
+
+# The ECU target: cross-build with crossbuild-essential-arm64, run under qemu-aarch64.
+cross: deps
+	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all
+
+test-aarch64: deps
+	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all
+	@tests/aarch64/run.sh build/aarch64 $(BUILD)
+
+# The long soak: 10,000 tiny-preset frames (tests/soak); `make test` runs 100 of them.
+SOAK_FRAMES ?= 10000
+soak: deps
+	@$(MAKE) --no-print-directory all
+	@$(BUILD)/bin/dt-init --preset tiny --seed 11 --weights $(BUILD)/soak.safetensors
+	@$(BUILD)/bin/dt-quant --precision fp32 $(BUILD)/soak.safetensors -o $(BUILD)/soak.dtm > /dev/null
+	@$(BUILD)/bin/dt-soak $(BUILD)/soak.dtm firmware/rigs/nuscenes6.json $(SOAK_FRAMES)
+
+# libFuzzer targets (tests/fuzz/*_fuzz.cc), built with clang, ASan and UBSan into build/fuzz.
+FUZZ_SECONDS ?= 60
+fuzz: deps
+	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory CXX=clang++ BUILD=build/fuzz SAN=address,undefined,fuzzer-no-link fuzz-targets
+	@tests/fuzz/run.sh build/fuzz $(FUZZ_SECONDS) $(BUILD)
+
+fuzz-targets: $(patsubst tests/fuzz/%_fuzz.cc,$(BUILD)/bin/fuzz-%,$(wildcard tests/fuzz/*_fuzz.cc))
+
+$(BUILD)/bin/fuzz-%: tests/fuzz/%_fuzz.cc $(LIB_HOST) $(LIB_RT)
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) -fsanitize=fuzzer $< $(LIB_HOST) $(LIB_RT) -o $@ $(LDFLAGS) $(LDLIBS)
 
 clean:
 	rm -rf $(BUILD)

@@ -7,7 +7,7 @@ build=${1:-build}
 py=/usr/bin/python3   # Debian's python3 with torch and numpy
 log=$(mktemp -d)
 trap 'rm -rf "$log"' EXIT
-passed=0; failed=0; failed_names=()
+passed=0; failed=0; skipped=0; failed_names=()
 
 check() {  # check NAME COMMAND...
   local name=$1; shift
@@ -20,6 +20,14 @@ check() {  # check NAME COMMAND...
   fi
 }
 
+skip() {  # skip NAME WHY: counted and shown, never as passed
+  skipped=$((skipped + 1)); printf 'SKIP  %-34s %s\n' "$1" "$2"
+}
+# Under sanitizers (SAN=address,...) the heap-counting programs cannot run: ASan owns malloc.
+no_san() {  # no_san NAME COMMAND...
+  if [ -n "${SAN:-}" ]; then skip "$1" "(heap hooks cannot coexist with SAN=$SAN)"; else check "$@"; fi
+}
+
 work=$(mktemp -d); trap 'rm -rf "$log" "$work"' EXIT
 "$build/bin/dt-init" --preset tiny --seed 11 --weights "$work/w.safetensors" &&
   "$build/bin/dt-quant" --precision fp32 "$work/w.safetensors" -o "$work/tiny.dtm" > /dev/null ||
@@ -30,14 +38,15 @@ check "golden tiny vs PyTorch"        tests/golden/run_golden.sh "$build" tiny 7
 check "golden tiny vs PyTorch, seed 2" tests/golden/run_golden.sh "$build" tiny 2
 check "dt-op vs mmcv semantics"       "$py" tests/ops/test_dt_op.py --dt-op "$build/bin/dt-op"
 check "PyTorch reference self-test"   "$py" tools/reference/selftest.py
-check "no heap calls in the runtime"  "$build/bin/dt-test-no-alloc" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
+no_san "no heap calls in the runtime"  "$build/bin/dt-test-no-alloc" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
 check "runtime symbols (nm -u)"       tests/lib/check_runtime_symbols.sh "$build/lib/libdtrt.a"
 check "runtime symbols check can fail" tests/lib/check_runtime_symbols.sh --selftest
 check "bad inputs give clear errors"  "$py" tests/bad_inputs/test_bad_inputs.py "$build"
-check "warning-clean with clang -Werror" make --no-print-directory -s CXX=clang++ BUILD="$build/clang" \
+no_san "soak: 100 frames, RSS, heap, bits" "$build/bin/dt-soak" "$work/tiny.dtm" firmware/rigs/nuscenes6.json 100
+no_san "warning-clean with clang -Werror" make --no-print-directory -s CXX=clang++ BUILD="$build/clang" \
   EXTRA_WARN=-Werror "$build/clang/lib/libdtrt.a" "$build/clang/lib/libdthost.a"
 
 echo
 [ $failed -gt 0 ] && echo "failed: ${failed_names[*]}"
-echo "$passed passed, $failed failed"
+echo "$passed passed, $failed failed, $skipped skipped"
 [ $failed -eq 0 ]

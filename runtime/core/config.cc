@@ -98,7 +98,7 @@ Status validate_config(const ModelConfig& c) {
   CHECK_FIELD(c.pos_freqs >= 1 && c.pos_freqs <= 16, "pos_freqs %u out of range", c.pos_freqs);
   CHECK_FIELD(c.enc_layers >= 1 && c.enc_layers <= 32, "enc_layers %u out of range", c.enc_layers);
   CHECK_FIELD(c.ffn_dim >= 1 && c.ffn_dim <= 16384, "ffn_dim %u out of range", c.ffn_dim);
-  CHECK_FIELD(c.tok_patch >= 1 && c.bev_h == kTokGrid * c.tok_patch && c.bev_w == kTokGrid * c.tok_patch,
+  CHECK_FIELD(c.tok_patch >= 1 && c.tok_patch <= 16 && c.bev_h == kTokGrid * c.tok_patch && c.bev_w == kTokGrid * c.tok_patch,
               "bev %ux%u must be 32*tok_patch (%u) square", c.bev_h, c.bev_w, c.tok_patch);
   CHECK_FIELD(c.c_tok >= 1 && c.c_tok <= 4096, "c_tok %u out of range", c.c_tok);
   uint32_t h3, w3;

@@ -256,6 +256,7 @@ Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, s
     level_start_[l] = start;
     start += static_cast<int64_t>(h) * w;
   }
+  arena_.arm_canaries();
   ready_ = true;
   return Status::Ok();
 }
@@ -268,6 +269,8 @@ Status Tokenizer::run(uint32_t camera_valid) {
   if (!ready_) return make_status(StatusCode::kInvalidArgument, "run() before a successful init()");
   camera_valid_ = camera_valid;
   for (int s = 0; s < n_nodes_; ++s) exec(nodes_[s]);
+  if (!arena_.canaries_intact())
+    return make_status(StatusCode::kInternal, "arena guard bytes overwritten: a kernel wrote outside its region");
   return Status::Ok();
 }
 

@@ -1,12 +1,7 @@
-// Counts heap calls made while the runtime plans, inits and runs 10 frames.
-// The process's malloc family is replaced (symbol interposition) by counting wrappers
-// around glibc's own allocator; operator new/delete go through malloc/free in libstdc++,
-// and are also replaced here to be sure. Loading the model file and the rig (host work)
-// happens before counting starts.
+// Counts heap calls made while the runtime inits and runs 10 frames (tests/lib/heap_hooks.h
+// replaces the malloc family and operator new/delete with counting wrappers). Loading the
+// model file and the rig (host work) happens before counting starts.
 //   dt-test-no-alloc MODEL.dtm RIG.json
-#include <malloc.h>
-
-#include <atomic>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -15,41 +10,7 @@
 #include "firmware/rig_file.h"
 #include "tools/common/host_runtime.h"
 
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-}
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_calls{0};
-inline void note() {
-  if (g_counting.load(std::memory_order_relaxed)) g_calls.fetch_add(1, std::memory_order_relaxed);
-}
-}  // namespace
-
-extern "C" {
-void* malloc(size_t n) { note(); return __libc_malloc(n); }
-void* calloc(size_t a, size_t b) { note(); return __libc_calloc(a, b); }
-void* realloc(void* p, size_t n) { note(); return __libc_realloc(p, n); }
-void free(void* p) { if (p) note(); __libc_free(p); }
-void* memalign(size_t a, size_t n) { note(); return __libc_memalign(a, n); }
-void* aligned_alloc(size_t a, size_t n) { note(); return __libc_memalign(a, n); }
-int posix_memalign(void** out, size_t a, size_t n) {
-  note();
-  *out = __libc_memalign(a, n);
-  return *out ? 0 : 12;
-}
-}
-void* operator new(size_t n) { note(); void* p = __libc_malloc(n ? n : 1); if (!p) std::abort(); return p; }
-void* operator new[](size_t n) { note(); void* p = __libc_malloc(n ? n : 1); if (!p) std::abort(); return p; }
-void operator delete(void* p) noexcept { if (p) note(); __libc_free(p); }
-void operator delete[](void* p) noexcept { if (p) note(); __libc_free(p); }
-void operator delete(void* p, size_t) noexcept { if (p) note(); __libc_free(p); }
-void operator delete[](void* p, size_t) noexcept { if (p) note(); __libc_free(p); }
+#include "tests/lib/heap_hooks.h"
 
 using namespace dtrt;
 
@@ -74,27 +35,25 @@ int main(int argc, char** argv) {
   std::memset(arena, 0, need);
 
   // The counter must be able to see a call, or a zero below would mean nothing.
-  g_counting = true;
+  heap_counting(true);
   void* probe = std::malloc(16);
-  g_counting = false;
+  const long probe_calls = heap_counting(false);
   std::free(probe);
-  if (g_calls.load() != 1) {
-    std::fprintf(stderr, "no-alloc: the malloc hook does not count (saw %ld calls for one malloc)\n", g_calls.load());
+  if (probe_calls != 1) {
+    std::fprintf(stderr, "no-alloc: the malloc hook does not count (saw %ld calls for one malloc)\n", probe_calls);
     return 1;
   }
-  g_calls = 0;
 
-  g_counting = true;
+  heap_counting(true);
   s = tok.init(model.file, rig, arena, need, TokenizerOptions());
-  const long init_calls = g_calls.exchange(0);
+  const long init_calls = heap_counting(true);
   long frame_calls = 0;
   for (int f = 0; f < 10 && s.ok(); ++f) {
     float* in = tok.input().f32();
     for (int64_t i = 0; i < tok.input().numel(); ++i) in[i] = static_cast<float>((i * 7 + f) % 13) * 0.1f - 0.6f;
     s = tok.run();
   }
-  frame_calls = g_calls.exchange(0);
-  g_counting = false;
+  frame_calls = heap_counting(false);
   if (!s.ok()) {
     std::fprintf(stderr, "no-alloc: %s\n", s.message);
     return 1;

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# The aarch64 build under qemu-user: unit tests, the heap-call counter, and the golden
+# tiny-preset scene tokens of the aarch64 build against the PyTorch reference run on the
+# host on the same weights and inputs.
+#   tests/aarch64/run.sh AARCH64_BUILD_DIR HOST_BUILD_DIR
+set -u
+abuild=${1:-build/aarch64}; hbuild=${2:-build}
+qemu=(qemu-aarch64 -cpu max -L /usr/aarch64-linux-gnu)
+py=/usr/bin/python3
+work=$(mktemp -d); trap 'rm -rf "$work"' EXIT
+passed=0; failed=0
+check() {
+  local name=$1; shift
+  if "$@" > "$work/out" 2>&1; then passed=$((passed + 1)); echo "PASS  $name  $(tail -n 1 "$work/out")"
+  else failed=$((failed + 1)); echo "FAIL  $name"; tail -n 30 "$work/out" | sed 's/^/      /'; fi
+}
+file "$abuild/bin/dt-run" | grep -q aarch64 || { echo "not an aarch64 build: $abuild"; exit 1; }
+rig=firmware/rigs/nuscenes6.json
+"$hbuild/bin/dt-init" --preset tiny --seed 7 --weights "$work/w.safetensors" --inputs "$work/in.safetensors" \
+  --rig "$rig" --frame-seed 107
+"$hbuild/bin/dt-quant" --precision fp32 "$work/w.safetensors" -o "$work/m.dtm" > /dev/null
+"${qemu[@]}" "$abuild/bin/dt-run" --model "$work/m.dtm" --rig "$rig" --inputs "$work/in.safetensors" \
+  --out "$work/ours.safetensors" | tee "$work/run.log"
+"$py" tools/reference/run_reference.py --weights "$work/w.safetensors" --rig "$rig" \
+  --inputs "$work/in.safetensors" --out "$work/ref.safetensors" > /dev/null
+
+check "aarch64 unit tests (qemu)" "${qemu[@]}" "$abuild/bin/dt-unit-tests"
+check "aarch64 golden tiny vs host PyTorch" "$py" tests/golden/compare_stages.py --ours "$work/ours.safetensors" --ref "$work/ref.safetensors"
+check "aarch64 no heap calls" "${qemu[@]}" "$abuild/bin/dt-test-no-alloc" "$work/m.dtm" "$rig"
+check "aarch64 runtime symbols" tests/lib/check_runtime_symbols.sh "$abuild/lib/libdtrt.a"
+echo "aarch64: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]
