@@ -68,7 +68,7 @@ PROGRAMS  := $(foreach m,$(MAINS),$(call bin_name,$(m)))
 TESTPROGS := $(foreach m,$(TESTMAINS),$(call bin_name,$(m)))
 UNIT_BIN  := $(BUILD)/bin/dt-unit-tests
 
-.PHONY: all test demo deps clean bench cross test-aarch64 fuzz fuzz-targets soak
+.PHONY: all test demo deps clean bench cross test-aarch64 fuzz fuzz-targets soak firmware-embedded size-report
 all: $(LIB_RT) $(LIB_HOST) $(PROGRAMS) $(TESTPROGS) $(UNIT_BIN)
 
 $(BUILD)/obj/runtime/%.o: runtime/%.cc
@@ -142,6 +142,49 @@ test-aarch64: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all
 	@tests/aarch64/run.sh build/aarch64 $(BUILD)
+
+# The ECU image: the model (EMBED_MODEL, default a seeded tiny model) and the rig linked
+# into the binary, the arena a static array sized from required_arena_bytes at build time.
+# `make firmware-embedded CROSS=aarch64-linux-gnu- STATIC=1` gives a static aarch64 image.
+EMBED_MODEL ?= $(BUILD)/embedded/tiny.dtm
+EMBED_RIG   ?= firmware/rigs/nuscenes6.json
+HOST_BUILD  ?= build
+ifneq ($(STATIC),)
+LDFLAGS += -static
+endif
+firmware-embedded: $(BUILD)/bin/drivetok-embedded
+
+$(BUILD)/embedded/tiny.dtm:
+	@$(MAKE) --no-print-directory BUILD=$(HOST_BUILD) CROSS= $(HOST_BUILD)/bin/dt-init $(HOST_BUILD)/bin/dt-quant
+	@mkdir -p $(dir $@)
+	$(HOST_BUILD)/bin/dt-init --preset tiny --seed 1 --weights $(BUILD)/embedded/tiny.safetensors
+	$(HOST_BUILD)/bin/dt-quant --precision fp32 $(BUILD)/embedded/tiny.safetensors -o $@
+
+$(BUILD)/gen/embedded_arena.h: $(EMBED_MODEL)
+	@$(MAKE) --no-print-directory BUILD=$(HOST_BUILD) CROSS= $(HOST_BUILD)/bin/dt-inspect
+	@mkdir -p $(dir $@)
+	@bytes=$$($(HOST_BUILD)/bin/dt-inspect $(EMBED_MODEL) --plan | sed -n 's/.* arena *\([0-9]*\) B.*/\1/p'); \
+	  test -n "$$bytes" && echo "#define DTRT_ARENA_BYTES $$bytes  /* required_arena_bytes of $(EMBED_MODEL) */" > $@
+	@cat $@
+
+$(BUILD)/obj/firmware/embedded/blobs.o: firmware/embedded/blobs.S $(EMBED_MODEL) $(EMBED_RIG)
+	@mkdir -p $(dir $@)
+	$(CXX) -c -DDTRT_MODEL_PATH='"$(EMBED_MODEL)"' -DDTRT_RIG_PATH='"$(EMBED_RIG)"' $< -o $@
+
+$(BUILD)/obj/firmware/embedded/drivetok_embedded.o: firmware/embedded/drivetok_embedded.cc $(BUILD)/gen/embedded_arena.h
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) -I$(BUILD)/gen -c $< -o $@
+
+$(BUILD)/bin/drivetok-embedded: $(BUILD)/obj/firmware/embedded/drivetok_embedded.o $(BUILD)/obj/firmware/embedded/blobs.o $(LIB_HOST) $(LIB_RT)
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) $^ -o $@ $(LDFLAGS) $(LDLIBS)
+
+# text/data/bss of the runtime library and the firmware programs.
+size-report: $(LIB_RT) $(BUILD)/bin/drivetok
+	@echo "size report ($(BUILD)):"
+	@$(CROSS)size -t $(LIB_RT) | tail -n 1 | awk '{printf "  %-36s text %9s  data %7s  bss %7s\n", "libdtrt.a (all members)", $$1, $$2, $$3}'
+	@for b in $(BUILD)/bin/drivetok $(wildcard $(BUILD)/bin/drivetok-embedded); do \
+	  $(CROSS)size $$b | tail -n 1 | awk -v n=$$(basename $$b) '{printf "  %-36s text %9s  data %7s  bss %7s\n", n, $$1, $$2, $$3}'; done
 
 # The long soak: 10,000 tiny-preset frames (tests/soak); `make test` runs 100 of them.
 SOAK_FRAMES ?= 10000
