@@ -196,10 +196,11 @@ soak: deps
 
 # libFuzzer targets (tests/fuzz/*_fuzz.cc), built with clang, ASan and UBSan into build/fuzz.
 FUZZ_SECONDS ?= 60
+FUZZ_RUNS ?=
 fuzz: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CXX=clang++ BUILD=build/fuzz SAN=address,undefined,fuzzer-no-link fuzz-targets
-	@tests/fuzz/run.sh build/fuzz $(FUZZ_SECONDS) $(BUILD)
+	@FUZZ_RUNS=$(FUZZ_RUNS) tests/fuzz/run.sh build/fuzz $(FUZZ_SECONDS) $(BUILD)
 
 fuzz-targets: $(patsubst tests/fuzz/%_fuzz.cc,$(BUILD)/bin/fuzz-%,$(wildcard tests/fuzz/*_fuzz.cc))
 
