@@ -17,17 +17,20 @@ void Arena::reset(uint8_t* base, size_t bytes) {
 }
 
 void* Arena::alloc_persistent(size_t bytes) {
+  if (begin_ == nullptr || bytes > capacity()) return nullptr;  // also keeps align_up from wrapping
   const size_t need = align_up(bytes);
-  // The planned region is followed by its own canary.
-  const size_t reserved = planned_ ? planned_ + kCanaryBytes : 0;
-  if (begin_ == nullptr || need + kCanaryBytes > static_cast<size_t>(tail_ - begin_) - reserved) return nullptr;
+  // Canary 1 sits between the planned region and the persistent data, reserved or not yet.
+  const size_t reserved = planned_ + kCanaryBytes;
+  const size_t space = static_cast<size_t>(tail_ - begin_);
+  if (reserved > space || need > space - reserved) return nullptr;
   tail_ -= need;
   return tail_;
 }
 
 bool Arena::reserve_planned(size_t bytes) {
-  const size_t need = align_up(bytes);
   if (begin_ == nullptr) return bytes == 0;
+  if (bytes > capacity()) return false;  // also keeps align_up from wrapping
+  const size_t need = align_up(bytes);
   if (need + kCanaryBytes > static_cast<size_t>(tail_ - begin_)) return false;
   planned_ = need;
   return true;

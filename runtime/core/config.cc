@@ -105,6 +105,7 @@ Status validate_config(const ModelConfig& c) {
   fpn_level_shape(c, 3, &h3, &w3);
   CHECK_FIELD(cfg_hp(c) >= 2 && cfg_wp(c) >= 2, "input %ux%u too small for 4 FPN levels", c.img_h, c.img_w);
   for (int i = 0; i < 6; ++i) CHECK_FIELD(std::isfinite(c.pc_range[i]), "pc_range[%d] not finite", i);
+  for (int i = 0; i < 6; ++i) CHECK_FIELD(c.reserved[i] == 0, "reserved[%d] is %u, must be 0", i, c.reserved[i]);
   CHECK_FIELD(c.pc_range[3] > c.pc_range[0] && c.pc_range[4] > c.pc_range[1] && c.pc_range[5] > c.pc_range[2], "pc_range is empty");
   return Status::Ok();
 }

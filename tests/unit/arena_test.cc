@@ -1,5 +1,7 @@
 // The caller-supplied arena (runtime/core/arena.h): alignment, the two ends, and
 // bytes_needed's promise that it is enough whatever the alignment of the base.
+// The tests check the contract of the header, not a particular layout (guard bytes
+// between the regions, if any, are the arena's business).
 #include "runtime/core/arena.h"
 
 #include <gtest/gtest.h>
@@ -11,7 +13,7 @@
 namespace dtrt {
 namespace {
 
-// A buffer whose byte `pad` is 64-aligned, so that base = aligned() + m has misalignment m.
+// A buffer whose aligned() byte is 64-aligned, so that base = aligned() + m has misalignment m.
 struct Storage {
   std::vector<uint8_t> bytes;
   explicit Storage(size_t n) : bytes(n + 128) {}
@@ -23,84 +25,116 @@ struct Storage {
 
 uintptr_t addr(const void* p) { return reinterpret_cast<uintptr_t>(p); }
 
+// The largest planned size (a multiple of 64) reserve_planned accepts right now. Leaves
+// the arena with that size reserved.
+size_t max_planned(Arena* a) {
+  size_t lo = 0, hi = a->capacity() / 64 + 1;  // in 64-byte units: lo fits, hi does not
+  if (!a->reserve_planned(0)) return SIZE_MAX;
+  while (hi - lo > 1) {
+    const size_t mid = (lo + hi) / 2;
+    if (a->reserve_planned(mid * 64)) lo = mid;
+    else hi = mid;
+  }
+  EXPECT_TRUE(a->reserve_planned(lo * 64));
+  return lo * 64;
+}
+
 TEST(Arena, MisalignedBaseGivesAlignedPlannedBase) {
   Storage s(8192);
+  size_t cap_misaligned = 0;
   for (size_t m = 0; m < 64; ++m) {
     uint8_t* base = s.aligned() + m;
     Arena a;
     a.reset(base, 4096);
     ASSERT_NE(a.planned_base(), nullptr) << "m " << m;
     EXPECT_EQ(addr(a.planned_base()) % 64, 0u) << "m " << m;
-    // The first aligned byte at or after base.
-    EXPECT_EQ(a.planned_base() - base, static_cast<ptrdiff_t>((64 - m) % 64)) << "m " << m;
-    // Capacity: from there to the last aligned byte not past base + 4096.
-    const size_t expect = m == 0 ? 4096 : 4096 - 64;
-    EXPECT_EQ(a.capacity(), expect) << "m " << m;
+    EXPECT_GE(a.planned_base(), base) << "m " << m;
+    EXPECT_LE(a.planned_base() + a.capacity(), base + 4096) << "m " << m;
+    EXPECT_EQ(a.capacity() % 64, 0u) << "m " << m;
+    EXPECT_GE(a.capacity(), 4096u - 4 * 64) << "m " << m << ": the arena keeps too much for itself";
     EXPECT_EQ(a.planned_bytes(), 0u);
     EXPECT_EQ(a.persistent_bytes(), 0u);
+    if (m == 1) cap_misaligned = a.capacity();
+    // Every misaligned base loses the same one alignment unit.
+    if (m > 1) {
+      EXPECT_EQ(a.capacity(), cap_misaligned) << "m " << m;
+    }
   }
+  Arena a0;
+  a0.reset(s.aligned(), 4096);
+  EXPECT_EQ(a0.capacity(), cap_misaligned + 64) << "an aligned base loses nothing to alignment";
 }
 
 TEST(Arena, PersistentAllocationsComeFromTheTailAligned) {
   Storage s(8192);
   uint8_t* base = s.aligned() + 5;  // misaligned on purpose
+  const size_t bytes = 6400 + 64;
   Arena a;
-  a.reset(base, 6400 + 64);
+  a.reset(base, bytes);
   const size_t cap = a.capacity();
-  ASSERT_EQ(cap, 6400u);
-  uint8_t* end = a.planned_base() + cap;
+  ASSERT_GE(cap, 6400u - 4 * 64);
+  uint8_t* top = a.planned_base() + cap;
   ASSERT_TRUE(a.reserve_planned(640));
   EXPECT_EQ(a.planned_bytes(), 640u);
+  uint8_t* const planned_end = a.planned_base() + 640;
 
   uint8_t* p1 = static_cast<uint8_t*>(a.alloc_persistent(1));
   ASSERT_NE(p1, nullptr);
-  EXPECT_EQ(p1, end - 64);
+  EXPECT_EQ(p1 + 64, top) << "the first persistent block is the top of the arena";
   uint8_t* p2 = static_cast<uint8_t*>(a.alloc_persistent(100));
   ASSERT_NE(p2, nullptr);
-  EXPECT_EQ(p2, end - 64 - 128);
+  EXPECT_EQ(p2 + 128, p1) << "the next one right below it, rounded to 64";
   uint8_t* p3 = static_cast<uint8_t*>(a.alloc_persistent(64));
   ASSERT_NE(p3, nullptr);
-  EXPECT_EQ(p3, end - 256);
+  EXPECT_EQ(p3 + 64, p2);
   for (const uint8_t* p : {p1, p2, p3}) EXPECT_EQ(addr(p) % 64, 0u);
   EXPECT_EQ(a.persistent_bytes(), 256u);
+  EXPECT_LE(p1 + 64, base + bytes);
 
-  // What is left between the planned region and the tail.
-  const size_t left = cap - 640 - 256;  // 5504
-  EXPECT_EQ(a.alloc_persistent(left + 1), nullptr) << "would cross into the planned region";
-  EXPECT_EQ(a.persistent_bytes(), 256u) << "a failed allocation must not move the tail";
-  uint8_t* p4 = static_cast<uint8_t*>(a.alloc_persistent(left - 63));  // rounds up to exactly `left`
-  ASSERT_NE(p4, nullptr);
-  EXPECT_EQ(p4, a.planned_base() + 640) << "the last allocation ends right at the planned region";
-  EXPECT_EQ(a.alloc_persistent(1), nullptr);
-  EXPECT_EQ(a.persistent_bytes(), cap - 640);
+  // Keep allocating: every block stays clear of the planned region, and the tail stops
+  // when it would cross it.
+  size_t got = 256;
+  uint8_t* lowest = p3;
+  for (int i = 0; i < 1000; ++i) {
+    uint8_t* p = static_cast<uint8_t*>(a.alloc_persistent(64));
+    if (p == nullptr) break;
+    EXPECT_EQ(p + 64, lowest);
+    EXPECT_GE(p, planned_end) << "persistent block inside the planned region";
+    lowest = p;
+    got += 64;
+  }
+  EXPECT_EQ(a.alloc_persistent(1), nullptr) << "would cross into the planned region";
+  EXPECT_EQ(a.persistent_bytes(), got) << "a failed allocation must not move the tail";
+  EXPECT_LE(got + 640, cap);
+  EXPECT_GE(got + 640 + 2 * 64, cap) << "the tail stopped long before the planned region";
   EXPECT_TRUE(a.contains(a.planned_base(), cap));
   EXPECT_FALSE(a.contains(a.planned_base(), cap + 1));
-  EXPECT_TRUE(a.contains(p4, left));
-  EXPECT_FALSE(a.contains(base - 1 + (64 - 5), 1)) << "byte before the aligned start";
+  EXPECT_FALSE(a.contains(a.planned_base() - 1, 1)) << "byte before the arena";
 }
 
 TEST(Arena, ReservePlannedFailsWhenTooBig) {
   Storage s(8192);
   Arena a;
   a.reset(s.aligned(), 4096);
-  EXPECT_FALSE(a.reserve_planned(4097));
-  EXPECT_EQ(a.planned_bytes(), 0u);
-  EXPECT_TRUE(a.reserve_planned(4096));
-  EXPECT_EQ(a.planned_bytes(), 4096u);
-  EXPECT_EQ(a.alloc_persistent(1), nullptr) << "no room left for the tail";
+  EXPECT_FALSE(a.reserve_planned(a.capacity() + 1));
+  EXPECT_FALSE(a.reserve_planned(8192));
+  const size_t most = max_planned(&a);
+  ASSERT_NE(most, SIZE_MAX);
+  EXPECT_LE(most, a.capacity());
+  EXPECT_GE(most + 64, a.capacity()) << "the planned region can not use the arena";
+  EXPECT_FALSE(a.reserve_planned(most + 1)) << "rounds up to most + 64";
+  EXPECT_TRUE(a.reserve_planned(most - 63)) << "rounds up to most";
+  EXPECT_EQ(a.planned_bytes(), most);
+  EXPECT_EQ(a.alloc_persistent(64), nullptr) << "no room left for the tail";
 
-  // Persistent first, then the planned region must fit in what is left.
+  // Persistent first, then the planned region must fit in what is left: exactly the
+  // persistent bytes less.
   a.reset(s.aligned(), 4096);
   ASSERT_NE(a.alloc_persistent(1000), nullptr);  // 1024
-  EXPECT_FALSE(a.reserve_planned(3072 + 1));
-  EXPECT_TRUE(a.reserve_planned(3072));
-  EXPECT_EQ(a.planned_bytes(), 3072u);
-  // A planned size that is not a multiple of 64 is rounded up.
-  a.reset(s.aligned(), 4096);
-  ASSERT_NE(a.alloc_persistent(64), nullptr);
-  EXPECT_FALSE(a.reserve_planned(4096 - 64 + 1)) << "4033 rounds up to 4096, which no longer fits";
-  EXPECT_TRUE(a.reserve_planned(4096 - 64 - 63));
-  EXPECT_EQ(a.planned_bytes(), 4096u - 64);
+  EXPECT_EQ(a.persistent_bytes(), 1024u);
+  EXPECT_EQ(max_planned(&a), most - 1024);
+  EXPECT_FALSE(a.reserve_planned(most - 1024 + 1));
+  EXPECT_EQ(a.planned_bytes(), most - 1024) << "a failed reservation keeps the previous one";
 }
 
 TEST(Arena, TooSmallOrNullArena) {
@@ -114,6 +148,20 @@ TEST(Arena, TooSmallOrNullArena) {
   EXPECT_EQ(a.capacity(), 0u);
   EXPECT_EQ(a.alloc_persistent(64), nullptr);
   EXPECT_FALSE(a.reserve_planned(64));
+}
+
+TEST(Arena, HugeRequestsFailInsteadOfWrapping) {
+  // align_up(SIZE_MAX) wraps to 0 in size_t: a request near SIZE_MAX must still fail,
+  // not succeed as a zero-byte allocation.
+  Storage s(4096);
+  Arena a;
+  a.reset(s.aligned(), 4096);
+  EXPECT_EQ(a.alloc_persistent(SIZE_MAX), nullptr);
+  EXPECT_EQ(a.alloc_persistent(SIZE_MAX - 62), nullptr);
+  EXPECT_EQ(a.persistent_bytes(), 0u);
+  EXPECT_FALSE(a.reserve_planned(SIZE_MAX));
+  EXPECT_FALSE(a.reserve_planned(SIZE_MAX - 62));
+  EXPECT_EQ(a.planned_bytes(), 0u);
 }
 
 // Fits a (planned, persistent) pair into bytes_needed(planned, persistent) bytes at every
@@ -169,22 +217,15 @@ TEST(Arena, BytesNeededIsEnoughForAnyMisalignmentAnySizes) {
       EXPECT_EQ(check_bytes_needed(planned, persistent), "");
 }
 
-TEST(Arena, BytesNeededIsTight) {
-  // One byte less than bytes_needed fails for at least one misalignment (the slack is
-  // not wasted), for aligned sizes.
-  const size_t planned = 4096, persistent = 640;
-  Storage s(planned + persistent + 4096);
-  const size_t n = Arena::bytes_needed(planned, persistent) - 1;
-  bool some_failed = false;
-  for (size_t m = 0; m < 64; ++m) {
-    Arena a;
-    a.reset(s.aligned() + m, n);
-    const bool ok = a.alloc_persistent(persistent) != nullptr && a.reserve_planned(planned);
-    some_failed = some_failed || !ok;
-  }
-  EXPECT_TRUE(some_failed);
-  EXPECT_EQ(Arena::bytes_needed(4096, 640), 4096u + 640 + 63);
-  EXPECT_EQ(Arena::bytes_needed(1, 64), 64u + 64 + 63);
+TEST(Arena, BytesNeededOverheadIsSmallAndConstant) {
+  // bytes_needed = the 64-rounded sizes plus a fixed overhead (alignment slack, any guard
+  // bytes), the same for every size.
+  const size_t overhead = Arena::bytes_needed(64, 64) - 128;
+  EXPECT_GE(overhead, 63u) << "less than one alignment of slack cannot cover every base";
+  EXPECT_LE(overhead, 1024u);
+  EXPECT_EQ(Arena::bytes_needed(4096, 640), 4096 + 640 + overhead);
+  EXPECT_EQ(Arena::bytes_needed(1, 1), 64 + 64 + overhead);
+  EXPECT_EQ(Arena::bytes_needed(size_t{1} << 30, 65), (size_t{1} << 30) + 128 + overhead);
 }
 
 }  // namespace

@@ -6,6 +6,8 @@
 
 #include <cstdint>
 #include <cstring>
+#include <memory>
+#include <new>
 #include <random>
 #include <string>
 #include <vector>
@@ -466,7 +468,6 @@ TEST(ModelFileFuzz, RandomFlipsAndTruncations) {
   const size_t meta = header_of(good).data_offset;  // header + config + table (+ pads)
   std::mt19937_64 rng(4242);
   int accepted_meta = 0, rejected_meta = 0, payload_resealed_ok = 0;
-  Aligned work(good);
   for (int trial = 0; trial < 2000; ++trial) {
     std::vector<uint8_t> b = good;
     const int kind = trial % 5;
@@ -480,9 +481,17 @@ TEST(ModelFileFuzz, RandomFlipsAndTruncations) {
       b[pos] ^= static_cast<uint8_t>(1 + rng() % 255);
       if (kind % 2 == 1) reseal(&b);
     }
-    std::memcpy(work.data, b.data(), keep);
+    // Exactly `keep` bytes on the heap (64-aligned), so that a sanitizer build sees any
+    // read past the end.
+    struct AlignedFree {
+      void operator()(uint8_t* p) const { ::operator delete(p, std::align_val_t{64}); }
+    };
+    std::unique_ptr<uint8_t, AlignedFree> exact(
+        static_cast<uint8_t*>(::operator new(keep ? keep : 1, std::align_val_t{64})));
+    uint8_t* const data = exact.get();
+    if (keep) std::memcpy(data, b.data(), keep);
     ModelFile mf;
-    Status st = parse_model_file(work.data, keep, &mf);
+    Status st = parse_model_file(data, keep, &mf);
     SCOPED_TRACE("trial " + std::to_string(trial) + " kind " + std::to_string(kind) + " pos " + std::to_string(pos));
     if (kind == 4) {
       ASSERT_FALSE(st.ok()) << "truncated to " << keep << " of " << b.size() << " bytes but parsed";
@@ -498,7 +507,7 @@ TEST(ModelFileFuzz, RandomFlipsAndTruncations) {
       if (pos < meta) ++rejected_meta;
       continue;
     }
-    ASSERT_TRUE(all_inside(mf, work.data, keep));
+    ASSERT_TRUE(all_inside(mf, data, keep));
     if (pos < meta) ++accepted_meta;
     if (pos >= meta) {
       ++payload_resealed_ok;
@@ -506,6 +515,54 @@ TEST(ModelFileFuzz, RandomFlipsAndTruncations) {
       FAIL() << "flip after the header accepted with a stale checksum";
     }
   }
+  // Structured: set one table field of one tensor to a value near a boundary, reseal.
+  const DtmHeader gh = header_of(good);
+  int structured_rejected = 0, structured_accepted = 0;
+  for (int trial = 0; trial < 1000; ++trial) {
+    std::vector<uint8_t> b = good;
+    const uint32_t i = static_cast<uint32_t>(rng() % gh.n_tensors);
+    DtmTensor t = entry(b, i);
+    const uint64_t near[] = {0,
+                             64,
+                             gh.data_bytes,
+                             gh.data_bytes - 64,
+                             gh.data_bytes & ~uint64_t{63},
+                             t.offset + 64,
+                             t.offset - 64,
+                             ~uint64_t{0},
+                             ~uint64_t{63},
+                             uint64_t{1} << 63,
+                             gh.data_bytes - t.nbytes + 64,
+                             (rng() % (gh.data_bytes / 64 + 2)) * 64};
+    const uint64_t v = near[rng() % (sizeof near / sizeof near[0])];
+    switch (rng() % 7) {
+      case 0: t.offset = v; break;
+      case 1: t.nbytes = v; break;
+      case 2: t.scale_offset = v, t.flags |= (rng() % 2) ? kDtmFlagPerChannelScales : 0; break;
+      case 3: t.n_scales = static_cast<uint32_t>(v); break;
+      case 4: t.shape[rng() % kDtmMaxDims] = static_cast<uint32_t>(v); break;
+      case 5: t.ndim = static_cast<uint32_t>(v); break;
+      default: t.dtype = static_cast<uint32_t>(v % 8); break;
+    }
+    set_entry(&b, i, t);
+    reseal(&b);
+    struct AlignedFree {
+      void operator()(uint8_t* p) const { ::operator delete(p, std::align_val_t{64}); }
+    };
+    std::unique_ptr<uint8_t, AlignedFree> exact(static_cast<uint8_t*>(::operator new(b.size(), std::align_val_t{64})));
+    std::memcpy(exact.get(), b.data(), b.size());
+    ModelFile mf;
+    Status st = parse_model_file(exact.get(), b.size(), &mf);
+    if (!st.ok()) {
+      ++structured_rejected;
+      continue;
+    }
+    ++structured_accepted;
+    ASSERT_TRUE(all_inside(mf, exact.get(), b.size())) << "structured trial " << trial;
+  }
+  EXPECT_GT(structured_rejected, 500);
+  std::printf("[model_file fuzz] structured table edits: %d rejected, %d accepted (all in bounds)\n",
+              structured_rejected, structured_accepted);
   std::printf("[model_file fuzz] metadata flips: %d rejected, %d accepted (all in bounds); %d resealed payload flips\n",
               rejected_meta, accepted_meta, payload_resealed_ok);
   EXPECT_GT(rejected_meta, 500);

@@ -20,9 +20,9 @@ void layernorm_f32(const float* x, int64_t rows, int64_t C, const float* gamma, 
       var += d * d;
     }
     var /= static_cast<double>(C);
-    const float inv = static_cast<float>(1.0 / std::sqrt(var + static_cast<double>(eps)));
-    const float m = static_cast<float>(mean);
-    for (int64_t c = 0; c < C; ++c) yr[c] = (xr[c] - m) * inv * gamma[c] + beta[c];
+    const double inv = 1.0 / std::sqrt(var + static_cast<double>(eps));
+    for (int64_t c = 0; c < C; ++c)
+      yr[c] = static_cast<float>((static_cast<double>(xr[c]) - mean) * inv) * gamma[c] + beta[c];
   }
 }
 
