@@ -45,5 +45,26 @@ void msda_f32(const float* value, const MsdaLevels& lv, int64_t heads, int64_t h
   }
 }
 
+void msda_hm_f32(const float* value_hm, int64_t n_keys, const MsdaLevels& lv, int64_t heads, int64_t hd,
+                 const float* loc, const float* aw, int64_t nq, int64_t P, float* out, bool accumulate) {
+  const int64_t C = heads * hd;
+  for (int64_t q = 0; q < nq; ++q) {
+    float* o = out + q * C;
+    if (!accumulate)
+      for (int64_t c = 0; c < C; ++c) o[c] = 0.0f;
+    for (int64_t h = 0; h < heads; ++h)
+      for (int l = 0; l < lv.L; ++l) {
+        const int64_t H = lv.hw[2 * l], W = lv.hw[2 * l + 1];
+        const float* map = value_hm + (h * n_keys + lv.start[l]) * hd;
+        for (int64_t p = 0; p < P; ++p) {
+          const int64_t i = ((q * heads + h) * lv.L + l) * P + p;
+          const float px = loc[2 * i] * static_cast<float>(W) - 0.5f;
+          const float py = loc[2 * i + 1] * static_cast<float>(H) - 0.5f;
+          bilinear_accumulate_f32(map, H, W, hd, hd, px, py, aw[i], o + h * hd);
+        }
+      }
+  }
+}
+
 }  // namespace ref
 }  // namespace dtrt

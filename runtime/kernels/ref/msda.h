@@ -26,5 +26,11 @@ void bilinear_accumulate_f32(const float* map, int64_t H, int64_t W, int64_t ld,
 void msda_f32(const float* value, const MsdaLevels& levels, int64_t heads, int64_t hd, const float* loc,
               const float* aw, int64_t nq, int64_t P, float* out, bool accumulate);
 
+// The same sum with the value maps HEAD-MAJOR, the layout the tiled fast kernels use:
+// value_hm [heads][n_keys][hd] (each head's levels concatenated, row-major (y, x)), so each
+// bilinear tap reads hd contiguous floats of one head. out [nq][heads·hd] as above.
+void msda_hm_f32(const float* value_hm, int64_t n_keys, const MsdaLevels& levels, int64_t heads, int64_t hd,
+                 const float* loc, const float* aw, int64_t nq, int64_t P, float* out, bool accumulate);
+
 }  // namespace ref
 }  // namespace dtrt

@@ -1,0 +1,354 @@
+// AVX-512 Linear kernels: fp32 (FMA), bf16 (AVX512_BF16 vdpbf16ps), int8 (AVX512_VNNI
+// vpdpbusd), and the plain product c = a·b used by attention. They must match the scalar
+// references of runtime/kernels/ref/gemm.h: int8 bit-exactly, fp32/bf16 within the float
+// tolerance of tests/unit/gemm_simd_test.cc.
+//
+// Scheme (runtime/kernels/quant_types.h): the input x is packed per 64-row chunk into
+// panels of 16 rows (fp32 [K][16], bf16 [K/2][16][2], int8 [K/4][16][4] as u8 = q + 128);
+// the weights stay row-major as the model file stores them and are BROADCAST, 1, 2 or 4
+// consecutive values of one output row at a time. A register tile is 2 panels (32 rows) ×
+// 12 output channels = 24 zmm accumulators, whose lanes are rows: the epilogue (bias,
+// dequantise, ReLU) runs per output channel on whole vectors, then the tile is transposed
+// into y through a small stack buffer. u8×s8: Σ(q+128)·w = Σq·w + 128·Σw, so the int8
+// kernel subtracts 128·wsum[n] (precomputed row sums) and is exact.
+// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+#include <immintrin.h>
+
+#include <cstring>
+
+#include "runtime/kernels/dispatch.h"
+#include "runtime/kernels/quant_types.h"
+#include "runtime/kernels/x86/kernels_x86.h"
+
+namespace dtrt {
+namespace kern {
+namespace avx512 {
+
+namespace {
+
+constexpr int kNR = 12;  // output channels per register tile
+constexpr int kP = 16;   // rows per panel
+
+inline int64_t panels(int64_t m) { return (m + kP - 1) / kP; }
+
+// --- Input packing ---------------------------------------------------------------------
+
+// fp32 panel [K][16]: a 16×16 block at a time through a gather.
+void pack_f32(const float* x, int64_t mc, int64_t K, int64_t ldx, float* pk) {
+  for (int64_t p = 0; p < panels(mc); ++p) {
+    float* dst = pk + p * K * kP;
+    const int64_t rows = mc - p * kP < kP ? mc - p * kP : kP;
+    const __mmask16 live = static_cast<__mmask16>((1u << rows) - 1u);
+    alignas(64) int32_t idx[16];
+    for (int i = 0; i < 16; ++i) idx[i] = static_cast<int32_t>((i < rows ? i : 0) * ldx);
+    const __m512i vidx = _mm512_load_si512(idx);
+    const float* src = x + p * kP * ldx;
+    for (int64_t k = 0; k < K; ++k)
+      _mm512_store_ps(dst + k * kP, _mm512_mask_i32gather_ps(_mm512_setzero_ps(), live, vidx, src + k, 4));
+  }
+}
+
+// int8 panel [K4/4][16][4] bytes as u8 (q + 128); K padded to K4 with q = 0 (byte 128).
+inline __m128i quant16(const float* x, __m512 inv, __mmask16 m) {
+  __m512 v = _mm512_mul_ps(_mm512_maskz_loadu_ps(m, x), inv);
+  v = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(v, v, _CMP_ORD_Q), v);  // NaN → 0 first, as quantize_s8
+  v = _mm512_max_ps(_mm512_min_ps(v, _mm512_set1_ps(127.0f)), _mm512_set1_ps(-127.0f));
+  return _mm512_cvtepi32_epi8(_mm512_cvtps_epi32(v));  // round half to even (MXCSR default)
+}
+void pack_s8(const float* x, int64_t mc, int64_t K, int64_t ldx, float inv_scale, uint8_t* pk) {
+  const int64_t K4 = (K + 3) / 4 * 4, G = K4 / 4;
+  const __m512 inv = _mm512_set1_ps(inv_scale);
+  const __m128i bias128 = _mm_set1_epi8(static_cast<char>(0x80));
+  for (int64_t p = 0; p < panels(mc); ++p) {
+    uint8_t* dst = pk + p * G * 64;
+    for (int64_t r = 0; r < kP; ++r) {
+      const int64_t m = p * kP + r;
+      if (m >= mc) {
+        for (int64_t g = 0; g < G; ++g) std::memset(dst + g * 64 + r * 4, 0x80, 4);
+        continue;
+      }
+      const float* xr = x + m * ldx;
+      for (int64_t k = 0; k < K4; k += 16) {
+        const int64_t left = K - k;
+        const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff)
+                                        : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
+        const __m128i q = _mm_xor_si128(quant16(xr + k, inv, mk), bias128);
+        const int64_t groups = (K4 - k) / 4 < 4 ? (K4 - k) / 4 : 4;
+        alignas(16) int32_t w4[4];
+        _mm_store_si128(reinterpret_cast<__m128i*>(w4), q);
+        for (int64_t t = 0; t < groups; ++t) std::memcpy(dst + (k / 4 + t) * 64 + r * 4, &w4[t], 4);
+      }
+    }
+  }
+}
+
+// bf16 panel [K2/2][16][2].
+void pack_bf16(const float* x, int64_t mc, int64_t K, int64_t ldx, uint16_t* pk) {
+  const int64_t K2 = (K + 1) / 2 * 2, G = K2 / 2;
+  for (int64_t p = 0; p < panels(mc); ++p) {
+    uint16_t* dst = pk + p * G * 32;
+    for (int64_t r = 0; r < kP; ++r) {
+      const int64_t m = p * kP + r;
+      if (m >= mc) {
+        for (int64_t g = 0; g < G; ++g) std::memset(dst + g * 32 + r * 2, 0, 4);
+        continue;
+      }
+      const float* xr = x + m * ldx;
+      for (int64_t k = 0; k < K2; k += 16) {
+        const int64_t left = K - k;
+        const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff)
+                                        : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
+        const __m256bh h = _mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(mk, xr + k));
+        alignas(32) int32_t w8[8];
+        std::memcpy(w8, &h, 32);
+        const int64_t groups = (K2 - k) / 2 < 8 ? (K2 - k) / 2 : 8;
+        for (int64_t t = 0; t < groups; ++t) std::memcpy(dst + (k / 2 + t) * 32 + r * 2, &w8[t], 4);
+      }
+    }
+  }
+}
+
+// --- Epilogue: a tile of up to 2 panels × 12 channels, lanes = rows ----------------------
+
+struct Store {
+  float* y;
+  int8_t* yq;
+  int64_t ldy;
+  float out_inv;
+  Act act;
+};
+
+inline void store_tile(const __m512* v, int np, int nr, int64_t m0, int64_t mc, int64_t n0, const Store& s) {
+  alignas(64) float t[2][kNR][16];
+  for (int p = 0; p < np; ++p)
+    for (int j = 0; j < nr; ++j) {
+      __m512 x = v[p * kNR + j];
+      if (s.act == Act::kRelu) x = _mm512_max_ps(x, _mm512_setzero_ps());
+      _mm512_store_ps(t[p][j], x);
+    }
+  for (int p = 0; p < np; ++p)
+    for (int r = 0; r < 16; ++r) {
+      const int64_t m = m0 + p * 16 + r;
+      if (m >= mc) break;
+      if (s.yq) {
+        int8_t* o = s.yq + m * s.ldy + n0;
+        for (int j = 0; j < nr; ++j) o[j] = quantize_s8(t[p][j][r], s.out_inv);
+      } else {
+        float* o = s.y + m * s.ldy + n0;
+        for (int j = 0; j < nr; ++j) o[j] = t[p][j][r];
+      }
+    }
+}
+
+// --- fp32 ------------------------------------------------------------------------------
+
+template <int NP>
+void tile_f32(const float* pk, int64_t K, const float* const* wr, __m512* acc) {
+  for (int i = 0; i < NP * kNR; ++i) acc[i] = _mm512_setzero_ps();
+  const float* a0 = pk;
+  const float* a1 = pk + K * kP;
+  for (int64_t k = 0; k < K; ++k) {
+    const __m512 x0 = _mm512_load_ps(a0 + k * kP);
+    const __m512 x1 = NP == 2 ? _mm512_load_ps(a1 + k * kP) : x0;
+#pragma GCC unroll 12
+    for (int j = 0; j < kNR; ++j) {
+      const __m512 b = _mm512_set1_ps(wr[j][k]);
+      acc[j] = _mm512_fmadd_ps(x0, b, acc[j]);
+      if (NP == 2) acc[kNR + j] = _mm512_fmadd_ps(x1, b, acc[kNR + j]);
+    }
+  }
+}
+
+}  // namespace
+
+void linear_f32(const float* x, int64_t M, int64_t K, int64_t ldx, const float* w, int64_t ldw, const float* bias,
+                int64_t N, float* y, int64_t ldy, Act act, void* pack) {
+  float* pk = static_cast<float*>(pack);
+  const Store st{y, nullptr, ldy, 0.0f, act};
+  for (int64_t c0 = 0; c0 < M; c0 += kLinearChunkM) {
+    const int64_t mc = M - c0 < kLinearChunkM ? M - c0 : kLinearChunkM;
+    pack_f32(x + c0 * ldx, mc, K, ldx, pk);
+    const Store sc{y + c0 * ldy, nullptr, ldy, 0.0f, act};
+    for (int64_t n0 = 0; n0 < N; n0 += kNR) {
+      const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
+      const float* wr[kNR];
+      for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * ldw;
+      for (int64_t p = 0; p < panels(mc); p += 2) {
+        __m512 acc[2 * kNR];
+        const int np = panels(mc) - p >= 2 ? 2 : 1;
+        if (np == 2) tile_f32<2>(pk + p * K * kP, K, wr, acc);
+        else tile_f32<1>(pk + p * K * kP, K, wr, acc);
+        for (int q = 0; q < np; ++q)
+          for (int j = 0; j < nr; ++j)
+            if (bias) acc[q * kNR + j] = _mm512_add_ps(acc[q * kNR + j], _mm512_set1_ps(bias[n0 + j]));
+        store_tile(acc, np, nr, p * kP, mc, n0, sc);
+      }
+    }
+  }
+  (void)st;
+}
+
+// --- bf16 ------------------------------------------------------------------------------
+
+namespace {
+inline int32_t load_pair(const uint16_t* row, int64_t g, int64_t K) {
+  int32_t v = 0;
+  if (2 * g + 1 < K) std::memcpy(&v, row + 2 * g, 4);
+  else std::memcpy(&v, row + 2 * g, 2);  // odd K: the missing weight is 0
+  return v;
+}
+
+template <int NP>
+void tile_bf16(const uint16_t* pk, int64_t G, int64_t K, const uint16_t* const* wr, __m512* acc) {
+  for (int i = 0; i < NP * kNR; ++i) acc[i] = _mm512_setzero_ps();
+  const uint16_t* a0 = pk;
+  const uint16_t* a1 = pk + G * 32;
+  const int64_t Gfull = K / 2;
+  for (int64_t g = 0; g < G; ++g) {
+    const __m512bh x0 = (__m512bh)(_mm512_load_si512(a0 + g * 32));
+    const __m512bh x1 = NP == 2 ? (__m512bh)(_mm512_load_si512(a1 + g * 32)) : x0;
+#pragma GCC unroll 12
+    for (int j = 0; j < kNR; ++j) {
+      int32_t pr;
+      if (g < Gfull) std::memcpy(&pr, wr[j] + 2 * g, 4);
+      else pr = load_pair(wr[j], g, K);
+      const __m512bh b = (__m512bh)(_mm512_set1_epi32(pr));
+      acc[j] = _mm512_dpbf16_ps(acc[j], x0, b);
+      if (NP == 2) acc[kNR + j] = _mm512_dpbf16_ps(acc[kNR + j], x1, b);
+    }
+  }
+}
+}  // namespace
+
+void linear_bf16(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16_t* w, const float* bias, int64_t N,
+                 float* y, int64_t ldy, Act act, void* pack) {
+  uint16_t* pk = static_cast<uint16_t*>(pack);
+  const int64_t G = (K + 1) / 2;
+  for (int64_t c0 = 0; c0 < M; c0 += kLinearChunkM) {
+    const int64_t mc = M - c0 < kLinearChunkM ? M - c0 : kLinearChunkM;
+    pack_bf16(x + c0 * ldx, mc, K, ldx, pk);
+    const Store sc{y + c0 * ldy, nullptr, ldy, 0.0f, act};
+    for (int64_t n0 = 0; n0 < N; n0 += kNR) {
+      const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
+      const uint16_t* wr[kNR];
+      for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
+      for (int64_t p = 0; p < panels(mc); p += 2) {
+        __m512 acc[2 * kNR];
+        const int np = panels(mc) - p >= 2 ? 2 : 1;
+        if (np == 2) tile_bf16<2>(pk + p * G * 32, G, K, wr, acc);
+        else tile_bf16<1>(pk + p * G * 32, G, K, wr, acc);
+        for (int q = 0; q < np; ++q)
+          for (int j = 0; j < nr; ++j)
+            if (bias) acc[q * kNR + j] = _mm512_add_ps(acc[q * kNR + j], _mm512_set1_ps(bias[n0 + j]));
+        store_tile(acc, np, nr, p * kP, mc, n0, sc);
+      }
+    }
+  }
+}
+
+// --- int8 ------------------------------------------------------------------------------
+
+namespace {
+inline int32_t load_quad(const int8_t* row, int64_t g, int64_t K) {
+  int32_t v = 0;
+  const int64_t have = K - 4 * g;
+  std::memcpy(&v, row + 4 * g, static_cast<size_t>(have >= 4 ? 4 : have));  // missing weights are 0
+  return v;
+}
+
+template <int NP>
+void tile_s8(const uint8_t* pk, int64_t G, int64_t K, const int8_t* const* wr, __m512i* acc) {
+  for (int i = 0; i < NP * kNR; ++i) acc[i] = _mm512_setzero_si512();
+  const uint8_t* a0 = pk;
+  const uint8_t* a1 = pk + G * 64;
+  const int64_t Gfull = K / 4;
+  for (int64_t g = 0; g < G; ++g) {
+    const __m512i x0 = _mm512_load_si512(a0 + g * 64);
+    const __m512i x1 = NP == 2 ? _mm512_load_si512(a1 + g * 64) : x0;
+#pragma GCC unroll 12
+    for (int j = 0; j < kNR; ++j) {
+      int32_t q;
+      if (g < Gfull) std::memcpy(&q, wr[j] + 4 * g, 4);
+      else q = load_quad(wr[j], g, K);
+      const __m512i b = _mm512_set1_epi32(q);
+      acc[j] = _mm512_dpbusd_epi32(acc[j], x0, b);
+      if (NP == 2) acc[kNR + j] = _mm512_dpbusd_epi32(acc[kNR + j], x1, b);
+    }
+  }
+}
+}  // namespace
+
+void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w, const float* deq,
+               const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy, Act act, int8_t* yq,
+               float out_inv_scale, void* pack) {
+  uint8_t* pk = static_cast<uint8_t*>(pack);
+  const int64_t G = (K + 3) / 4;
+  const float inv = 1.0f / in_scale;
+  for (int64_t c0 = 0; c0 < M; c0 += kLinearChunkM) {
+    const int64_t mc = M - c0 < kLinearChunkM ? M - c0 : kLinearChunkM;
+    pack_s8(x + c0 * ldx, mc, K, ldx, inv, pk);
+    const Store sc{yq ? nullptr : y + c0 * ldy, yq ? yq + c0 * ldy : nullptr, ldy, out_inv_scale, act};
+    for (int64_t n0 = 0; n0 < N; n0 += kNR) {
+      const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
+      const int8_t* wr[kNR];
+      for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
+      for (int64_t p = 0; p < panels(mc); p += 2) {
+        __m512i acc[2 * kNR];
+        const int np = panels(mc) - p >= 2 ? 2 : 1;
+        if (np == 2) tile_s8<2>(pk + p * G * 64, G, K, wr, acc);
+        else tile_s8<1>(pk + p * G * 64, G, K, wr, acc);
+        __m512 v[2 * kNR];
+        for (int q = 0; q < np; ++q)
+          for (int j = 0; j < nr; ++j) {
+            const __m512i a = _mm512_sub_epi32(acc[q * kNR + j], _mm512_set1_epi32(128 * wsum[n0 + j]));
+            v[q * kNR + j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(a), _mm512_set1_ps(deq[n0 + j]),
+                                             _mm512_set1_ps(bias ? bias[n0 + j] : 0.0f));
+          }
+        store_tile(v, np, nr, p * kP, mc, n0, sc);
+      }
+    }
+  }
+}
+
+// --- c = a·b (attention P·V), vector over the output columns ---------------------------
+
+void gemm_nn_f32(const float* a, int64_t M, int64_t K, int64_t lda, const float* b, int64_t ldb, int64_t N, float* c,
+                 int64_t ldc) {
+  constexpr int MR = 6;
+  for (int64_t n0 = 0; n0 < N; n0 += 64) {
+    const int64_t nn = N - n0 < 64 ? N - n0 : 64;
+    __mmask16 mk[4];
+    for (int v = 0; v < 4; ++v) {
+      const int64_t left = nn - v * 16;
+      mk[v] = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
+    }
+    for (int64_t m0 = 0; m0 < M; m0 += MR) {
+      const int mr = M - m0 < MR ? static_cast<int>(M - m0) : MR;
+      __m512 acc[MR][4];
+      for (int i = 0; i < MR; ++i)
+        for (int v = 0; v < 4; ++v) acc[i][v] = _mm512_setzero_ps();
+      const float* ar[MR];
+      for (int i = 0; i < MR; ++i) ar[i] = a + (m0 + (i < mr ? i : mr - 1)) * lda;
+      for (int64_t k = 0; k < K; ++k) {
+        const float* br = b + k * ldb + n0;
+        __m512 bv[4];
+        for (int v = 0; v < 4; ++v) bv[v] = _mm512_maskz_loadu_ps(mk[v], br + v * 16);
+#pragma GCC unroll 6
+        for (int i = 0; i < MR; ++i) {
+          const __m512 av = _mm512_set1_ps(ar[i][k]);
+          for (int v = 0; v < 4; ++v) acc[i][v] = _mm512_fmadd_ps(av, bv[v], acc[i][v]);
+        }
+      }
+      for (int i = 0; i < mr; ++i)
+        for (int v = 0; v < 4; ++v)
+          if (mk[v]) _mm512_mask_storeu_ps(c + (m0 + i) * ldc + n0 + v * 16, mk[v], acc[i][v]);
+    }
+  }
+}
+
+}  // namespace avx512
+}  // namespace kern
+}  // namespace dtrt

@@ -1,0 +1,40 @@
+// The x86 kernel entry points, one namespace per instruction set; the tables that the
+// dispatcher picks from are in kernels_avx2.cc and kernels_avx512.cc. Signatures are those
+// of kern::KernelSet (runtime/kernels/dispatch.h).
+#pragma once
+#include <cstdint>
+
+#include "runtime/kernels/dispatch.h"
+
+namespace dtrt {
+namespace kern {
+
+#define DTRT_X86_KERNELS                                                                                           \
+  void linear_f32(const float* x, int64_t M, int64_t K, int64_t ldx, const float* w, int64_t ldw,                 \
+                  const float* bias, int64_t N, float* y, int64_t ldy, Act act, void* pack);                        \
+  void linear_bf16(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16_t* w, const float* bias,       \
+                   int64_t N, float* y, int64_t ldy, Act act, void* pack);                                          \
+  void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w,              \
+                 const float* deq, const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy,        \
+                 Act act, int8_t* yq, float out_inv_scale, void* pack);                                             \
+  void gemm_nn_f32(const float* a, int64_t M, int64_t K, int64_t lda, const float* b, int64_t ldb, int64_t N,     \
+                   float* c, int64_t ldc);                                                                          \
+  void softmax_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);                                    \
+  void gelu_f32(float* x, int64_t n);                                                                              \
+  void layernorm_f32(const float* x, int64_t rows, int64_t C, const float* gamma, const float* beta, float eps,   \
+                     float* y);                                                                                     \
+  void add_f32(const float* a, const float* b, float* y, int64_t n);                                               \
+  void msda_hm_f32(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& levels, int64_t heads,           \
+                   int64_t hd, const float* loc, const float* aw, int64_t nq, int64_t P, float* out,                \
+                   bool accumulate);
+
+namespace avx512 {
+DTRT_X86_KERNELS
+}
+namespace avx2 {
+DTRT_X86_KERNELS
+}
+#undef DTRT_X86_KERNELS
+
+}  // namespace kern
+}  // namespace dtrt

@@ -1,0 +1,202 @@
+// Every fast kernel set (kern::available_kernels: x86-avx2 / x86-avx512 on this CPU,
+// arm-neon on aarch64) against the scalar references, on random shapes with odd sizes and
+// tails. int8: bit-exact (int32 core and the fused fp32 / requantised int8 epilogue).
+// Float paths: |fast − ref| ≤ tol·(Σ_k |x_k·w_k| + |bias|) per output, tol stated per test
+// (fp32 1e-5, bf16 1e-5 on top of the shared bf16 rounding of the inputs).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+#include "quant/seeded_init.h"
+#include "runtime/kernels/dispatch.h"
+#include "runtime/kernels/quant_types.h"
+#include "runtime/kernels/ref/attention.h"
+#include "runtime/kernels/ref/norm_act.h"
+
+namespace dtrt {
+namespace {
+
+struct Aligned {
+  std::vector<uint8_t> store;
+  void* p;
+  explicit Aligned(size_t n) : store(n + 64) {
+    p = store.data() + (64 - reinterpret_cast<uintptr_t>(store.data()) % 64) % 64;
+  }
+};
+
+std::vector<const kern::KernelSet*> fast_sets() {
+  const kern::KernelSet* all[4];
+  const int n = kern::available_kernels(all, 4);
+  std::vector<const kern::KernelSet*> out;
+  for (int i = 0; i < n; ++i)
+    if (all[i] != kern::scalar_kernels()) out.push_back(all[i]);
+  static bool printed = false;
+  if (!printed) {
+    printed = true;
+    std::printf("[ kernels ] cpu: %s; fast sets tested:", kern::cpu_features());
+    for (auto* k : out) std::printf(" %s", k->name);
+    std::printf("%s\n", out.empty() ? " none (scalar only)" : "");
+  }
+  return out;
+}
+
+std::vector<float> rnd(SplitMix64* r, size_t n, float lo = -1.0f, float hi = 1.0f) {
+  std::vector<float> v(n);
+  for (float& x : v) x = r->uniform(lo, hi);
+  return v;
+}
+
+struct Shape {
+  int64_t M, K, N;
+};
+const Shape kShapes[] = {{1, 1, 1},   {3, 5, 7},     {16, 16, 12},  {17, 33, 13}, {31, 64, 25},
+                         {64, 96, 24}, {65, 130, 37}, {100, 257, 50}, {7, 384, 1}, {130, 7, 70}};
+
+TEST(GemmSimd, LinearF32MatchesReference) {
+  SplitMix64 r{1};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (const Shape& s : kShapes)
+      for (int act = 0; act < 2; ++act) {
+        const int64_t ldx = s.K + 3, ldy = s.N + 2;
+        auto x = rnd(&r, s.M * ldx), w = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
+        std::vector<float> y0(s.M * ldy, -7.0f), y1(s.M * ldy, -7.0f);
+        Aligned pack(kern::linear_pack_bytes(s.K));
+        ref::linear_act_f32(x.data(), s.M, s.K, ldx, w.data(), b.data(), s.N, y0.data(), ldy, ref::Act(act));
+        ks->linear_f32(x.data(), s.M, s.K, ldx, w.data(), s.K, b.data(), s.N, y1.data(), ldy, ref::Act(act), pack.p);
+        for (int64_t m = 0; m < s.M; ++m)
+          for (int64_t n = 0; n < ldy; ++n) {
+            const size_t i = m * ldy + n;
+            if (n >= s.N) {
+              ASSERT_EQ(y1[i], -7.0f) << ks->name << " wrote past N";
+              continue;
+            }
+            double mag = std::fabs(b[n]);
+            for (int64_t k = 0; k < s.K; ++k) mag += std::fabs(x[m * ldx + k] * w[n * s.K + k]);
+            ASSERT_NEAR(y1[i], y0[i], 1e-5 * mag + 1e-7) << ks->name << " M" << s.M << " K" << s.K << " N" << s.N;
+          }
+      }
+}
+
+TEST(GemmSimd, LinearBf16MatchesReference) {
+  SplitMix64 r{2};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (const Shape& s : kShapes) {
+      const int64_t ldx = s.K, ldy = s.N;
+      auto x = rnd(&r, s.M * ldx), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
+      std::vector<uint16_t> w(wf.size());
+      for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
+      std::vector<float> y0(s.M * ldy), y1(s.M * ldy);
+      Aligned pack(kern::linear_pack_bytes(s.K));
+      ref::linear_bf16(x.data(), s.M, s.K, ldx, w.data(), b.data(), s.N, y0.data(), ldy, ref::Act::kRelu);
+      ks->linear_bf16(x.data(), s.M, s.K, ldx, w.data(), b.data(), s.N, y1.data(), ldy, ref::Act::kRelu, pack.p);
+      for (int64_t m = 0; m < s.M; ++m)
+        for (int64_t n = 0; n < s.N; ++n) {
+          double mag = std::fabs(b[n]);
+          for (int64_t k = 0; k < s.K; ++k) mag += std::fabs(x[m * ldx + k] * wf[n * s.K + k]);
+          ASSERT_NEAR(y1[m * ldy + n], y0[m * ldy + n], 1e-5 * mag + 1e-7)
+              << ks->name << " M" << s.M << " K" << s.K << " N" << s.N;
+        }
+    }
+}
+
+TEST(GemmSimd, LinearS8BitExact) {
+  SplitMix64 r{3};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (const Shape& s : kShapes)
+      for (int mode = 0; mode < 3; ++mode) {  // 0: fp32 out, 1: fp32 + ReLU, 2: int8 out
+        const int64_t ldx = s.K + 1, ldy = s.N + 3;
+        auto x = rnd(&r, s.M * ldx, -3.0f, 3.0f), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
+        x[0] = 1e9f;  // clamps
+        if (x.size() > 2) x[2] = -INFINITY;
+        std::vector<int8_t> w(wf.size());
+        std::vector<float> ws(s.N), deq(s.N);
+        ref::quantize_weight_s8(wf.data(), s.N, s.K, w.data(), ws.data());
+        const float in_scale = 2.5f / 127.0f;
+        for (int64_t n = 0; n < s.N; ++n) deq[n] = in_scale * ws[n];
+        std::vector<int32_t> wsum(s.N);
+        ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
+        std::vector<float> y0(s.M * ldy, 5.0f), y1(s.M * ldy, 5.0f);
+        std::vector<int8_t> q0(s.M * ldy, 9), q1(s.M * ldy, 9);
+        Aligned pack(kern::linear_pack_bytes(s.K));
+        const ref::Act act = mode == 1 ? ref::Act::kRelu : ref::Act::kNone;
+        int8_t* yq0 = mode == 2 ? q0.data() : nullptr;
+        int8_t* yq1 = mode == 2 ? q1.data() : nullptr;
+        ref::linear_s8(x.data(), s.M, s.K, ldx, in_scale, w.data(), deq.data(), b.data(), s.N, y0.data(), ldy, act,
+                       yq0, 20.0f);
+        ks->linear_s8(x.data(), s.M, s.K, ldx, in_scale, w.data(), deq.data(), wsum.data(), b.data(), s.N, y1.data(),
+                      ldy, act, yq1, 20.0f, pack.p);
+        ASSERT_EQ(0, std::memcmp(y0.data(), y1.data(), y0.size() * 4)) << ks->name << " M" << s.M << " K" << s.K
+                                                                        << " N" << s.N << " mode " << mode;
+        ASSERT_EQ(q0, q1) << ks->name << " M" << s.M << " K" << s.K << " N" << s.N;
+      }
+}
+
+TEST(GemmSimd, GemmNnMatchesReference) {
+  SplitMix64 r{4};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (const Shape& s : kShapes) {
+      const int64_t lda = s.K + 1, ldb = s.N + 5, ldc = s.N + 1;
+      auto a = rnd(&r, s.M * lda), b = rnd(&r, s.K * ldb);
+      std::vector<float> c0(s.M * ldc, 3.0f), c1(s.M * ldc, 3.0f);
+      kern::scalar_kernels()->gemm_nn_f32(a.data(), s.M, s.K, lda, b.data(), ldb, s.N, c0.data(), ldc);
+      ks->gemm_nn_f32(a.data(), s.M, s.K, lda, b.data(), ldb, s.N, c1.data(), ldc);
+      for (int64_t m = 0; m < s.M; ++m)
+        for (int64_t n = 0; n < ldc; ++n) {
+          if (n >= s.N) {
+            ASSERT_EQ(c1[m * ldc + n], 3.0f);
+            continue;
+          }
+          double mag = 0;
+          for (int64_t k = 0; k < s.K; ++k) mag += std::fabs(a[m * lda + k] * b[k * ldb + n]);
+          ASSERT_NEAR(c1[m * ldc + n], c0[m * ldc + n], 1e-5 * mag + 1e-7) << ks->name;
+        }
+    }
+}
+
+TEST(GemmSimd, RowKernelsMatchReference) {
+  SplitMix64 r{5};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (int64_t n : {1, 7, 16, 33, 384, 705}) {
+      auto x = rnd(&r, 3 * n, -30.0f, 30.0f);
+      // softmax with scale: max relative error 2e-6 per probability
+      std::vector<float> s0 = x, s1 = x;
+      kern::scalar_kernels()->softmax_f32(s0.data(), 3, n, n, 0.125f);
+      ks->softmax_f32(s1.data(), 3, n, n, 0.125f);
+      for (size_t i = 0; i < s0.size(); ++i) ASSERT_NEAR(s1[i], s0[i], 2e-6 * s0[i] + 1e-9) << ks->name << " n" << n;
+      // GELU: |err| ≤ 4e-7·(1 + |x|)
+      auto g = rnd(&r, n, -8.0f, 8.0f);
+      std::vector<float> g0 = g, g1 = g;
+      ref::gelu_f32(g0.data(), n);
+      ks->gelu_f32(g1.data(), n);
+      for (int64_t i = 0; i < n; ++i) ASSERT_NEAR(g1[i], g0[i], 4e-7 * (1 + std::fabs(g[i]))) << ks->name;
+      // LayerNorm: 2e-5 absolute on unit-variance outputs
+      auto gm = rnd(&r, n, 0.5f, 1.5f), bt = rnd(&r, n);
+      std::vector<float> l0(3 * n), l1(3 * n);
+      ref::layernorm_f32(x.data(), 3, n, gm.data(), bt.data(), 1e-5f, l0.data());
+      ks->layernorm_f32(x.data(), 3, n, gm.data(), bt.data(), 1e-5f, l1.data());
+      for (size_t i = 0; i < l0.size(); ++i) ASSERT_NEAR(l1[i], l0[i], 2e-5) << ks->name << " n" << n;
+    }
+}
+
+TEST(GemmSimd, AttentionMatchesReferenceHead) {
+  SplitMix64 r{6};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (int64_t nk : {1, 5, 70, 129}) {
+      const int64_t hd = 32, ld = 3 * 64;
+      auto qkv = rnd(&r, nk * ld, -2.0f, 2.0f);
+      std::vector<float> o0(nk * 64), o1(nk * 64), sc(nk);
+      ref::attention_head_f32(qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nk, nk, hd, 0.17f, sc.data(),
+                              o0.data(), 64);
+      Aligned scratch(kern::attention_scratch_bytes(nk, hd));
+      kern::attention_f32(*ks, qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nk, nk, hd, 0.17f,
+                          scratch.p, o1.data(), 64);
+      for (int64_t i = 0; i < nk; ++i)
+        for (int64_t d = 0; d < hd; ++d) ASSERT_NEAR(o1[i * 64 + d], o0[i * 64 + d], 2e-5) << ks->name << " nk" << nk;
+    }
+}
+
+}  // namespace
+}  // namespace dtrt
