@@ -141,6 +141,7 @@ cross: deps
 test-aarch64: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all
+	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- STATIC=1 HOST_BUILD=$(BUILD) firmware-embedded
 	@tests/aarch64/run.sh build/aarch64 $(BUILD)
 
 # The ECU image: the model (EMBED_MODEL, default a seeded tiny model) and the rig linked

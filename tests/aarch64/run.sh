@@ -19,6 +19,7 @@ rig=firmware/rigs/nuscenes6.json
 "$hbuild/bin/dt-init" --preset tiny --seed 7 --weights "$work/w.safetensors" --inputs "$work/in.safetensors" \
   --rig "$rig" --frame-seed 107
 "$hbuild/bin/dt-quant" --precision fp32 "$work/w.safetensors" -o "$work/m.dtm" > /dev/null
+echo "aarch64 kernels: $("${qemu[@]}" "$abuild/bin/dt-run" --kernels 2>/dev/null || echo scalar reference)"
 "${qemu[@]}" "$abuild/bin/dt-run" --model "$work/m.dtm" --rig "$rig" --inputs "$work/in.safetensors" \
   --out "$work/ours.safetensors" | tee "$work/run.log"
 "$py" tools/reference/run_reference.py --weights "$work/w.safetensors" --rig "$rig" \
@@ -28,5 +29,16 @@ check "aarch64 unit tests (qemu)" "${qemu[@]}" "$abuild/bin/dt-unit-tests"
 check "aarch64 golden tiny vs host PyTorch" "$py" tests/golden/compare_stages.py --ours "$work/ours.safetensors" --ref "$work/ref.safetensors"
 check "aarch64 no heap calls" "${qemu[@]}" "$abuild/bin/dt-test-no-alloc" "$work/m.dtm" "$rig"
 check "aarch64 runtime symbols" tests/lib/check_runtime_symbols.sh "$abuild/lib/libdtrt.a"
+# The ECU image: model and rig linked in, static arena; run from an empty directory so
+# that no model file can be on disk beside it.
+embedded_run() {
+  file "$abuild/bin/drivetok-embedded" | grep -q 'statically linked' || { echo "not a static image"; return 1; }
+  mkdir -p "$work/empty" && cd "$work/empty" || return 1
+  "${qemu[@]}" "$OLDPWD/$abuild/bin/drivetok-embedded" 3 out.dtt > log 2>&1; local rc=$?
+  cat log; cd - > /dev/null
+  [ $rc -eq 0 ] && [ "$(grep -c 'frame [0-9]* tokens' "$work/empty/log")" -eq 3 ] && [ -s "$work/empty/out.dtt" ] &&
+    ! ls "$work/empty" | grep -q '\.dtm$' && echo "embedded image ran 3 frames with no model file on disk"
+}
+check "aarch64 embedded firmware image" embedded_run
 echo "aarch64: $passed passed, $failed failed"
 [ "$failed" -eq 0 ]
