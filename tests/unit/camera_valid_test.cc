@@ -1,0 +1,92 @@
+// Tokenizer::run(camera_valid): a camera whose bit is clear is dropped from the spatial
+// cross-attention for that frame (frame sync, DESIGN.md §1). Tested by what that must
+// imply: the tokens no longer depend on that camera's image at all, they do differ from
+// the all-valid tokens, and with every bit set they equal the default run() bit for bit.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "firmware/rig_file.h"
+#include "firmware/synthetic_scene.h"
+#include "quant/model_writer.h"
+#include "quant/seeded_init.h"
+#include "tools/common/host_runtime.h"
+
+namespace dtrt {
+namespace {
+
+struct Rt {
+  HostModel model;
+  Rig rig;
+  HostTokenizer ht;
+  std::vector<float> frames;
+};
+
+void make(Rt* s) {
+  ModelConfig cfg;
+  ASSERT_TRUE(preset_config("tiny", &cfg));
+  std::vector<ModelTensor> ts;
+  for (const NamedTensor& t : make_seeded_weights(cfg, 5)) {
+    ModelTensor m;
+    m.name = t.name;
+    for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
+    m.data.resize(t.data.size() * sizeof(float));
+    std::memcpy(m.data.data(), t.data.data(), m.data.size());
+    ts.push_back(std::move(m));
+  }
+  std::vector<uint8_t> bytes;
+  ASSERT_TRUE(serialize_model(cfg, ts, &bytes).ok());
+  s->model.bytes.storage.assign(bytes.size() + 64, 0);
+  const uintptr_t p = reinterpret_cast<uintptr_t>(s->model.bytes.storage.data());
+  s->model.bytes.data = s->model.bytes.storage.data() + (64 - p % 64) % 64;
+  s->model.bytes.size = bytes.size();
+  std::memcpy(s->model.bytes.data, bytes.data(), bytes.size());
+  ASSERT_TRUE(parse_model_file(s->model.bytes.data, bytes.size(), &s->model.file).ok());
+  ASSERT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &s->rig).ok());
+  const Status st = make_tokenizer(s->model.file, s->rig, TokenizerOptions(), &s->ht);
+  ASSERT_TRUE(st.ok()) << st.message;
+  s->frames.resize(static_cast<size_t>(s->ht.tok->input().numel()));
+  ASSERT_TRUE(render_synthetic_frames(s->rig, cfg.img_h, cfg.img_w, 21, s->frames.data()).ok());
+}
+
+std::vector<float> run(Rt* s, const std::vector<float>& frames, uint32_t valid) {
+  std::memcpy(s->ht.tok->input().data, frames.data(), frames.size() * sizeof(float));
+  const Status st = valid == 0xffffffffu ? s->ht.tok->run() : s->ht.tok->run(valid);
+  EXPECT_TRUE(st.ok()) << st.message;
+  const TensorView t = s->ht.tok->scene_tokens();
+  return std::vector<float>(t.f32(), t.f32() + t.numel());
+}
+
+TEST(CameraValid, InvalidCameraNoLongerInfluencesTokens) {
+  Rt s;
+  make(&s);
+  const int64_t per_cam = static_cast<int64_t>(s.frames.size()) / 6;
+  const uint32_t all = 0x3f, without2 = all & ~(1u << 2);
+  const std::vector<float> base = run(&s, s.frames, 0xffffffffu);
+  EXPECT_EQ(base, run(&s, s.frames, all)) << "all six bits set must equal the default run()";
+
+  // Scramble camera 2's image.
+  std::vector<float> other = s.frames;
+  for (int64_t i = 0; i < per_cam; ++i) other[2 * per_cam + i] = -other[2 * per_cam + i] + 0.3f;
+  const std::vector<float> drop_a = run(&s, s.frames, without2);
+  const std::vector<float> drop_b = run(&s, other, without2);
+  EXPECT_EQ(drop_a, drop_b) << "with camera 2 invalid its image must not matter";
+  EXPECT_NE(drop_a, base) << "dropping a camera must change the tokens";
+  // ...while with camera 2 valid the scrambled image does change them.
+  EXPECT_NE(run(&s, other, all), base);
+}
+
+TEST(CameraValid, NoCameraValidStillRunsAndGivesFiniteTokens) {
+  Rt s;
+  make(&s);
+  const std::vector<float> none = run(&s, s.frames, 0);
+  for (float v : none) ASSERT_TRUE(std::isfinite(v));
+  // With no camera the BEV depends on the learned queries only: any images give the same.
+  std::vector<float> other(s.frames.size(), 0.25f);
+  EXPECT_EQ(none, run(&s, other, 0));
+}
+
+}  // namespace
+}  // namespace dtrt
