@@ -3,9 +3,10 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <type_traits>
 
 #include "runtime/geometry/geometry.h"
-#include "runtime/kernels/ref/attention.h"
+#include "runtime/kernels/dispatch.h"
 #include "runtime/kernels/ref/conv2d.h"
 #include "runtime/kernels/ref/gemm.h"
 #include "runtime/kernels/ref/msda.h"
@@ -16,7 +17,96 @@ namespace dtrt {
 namespace {
 constexpr int64_t kRows = 64;      // row chunk of the BEV and MLP ops: bounds their scratch
 constexpr float kLnEps = 1e-5f;
+using ref::Act;
+
+int64_t chunks(int64_t n, int64_t size) { return (n + size - 1) / size; }
+
+// Counts the Linear rows and the largest K of a config while walking its weights (plan()).
+class LinearCounter final : public WeightBinder {
+ public:
+  const float* bind(const char*, int, const int64_t*) override { return nullptr; }
+  void bind_linear(const char*, int ndim, const int64_t* shape, LinearW*) override {
+    int64_t in = 1;
+    for (int i = 1; i < ndim; ++i) in *= shape[i];
+    rows += shape[0];
+    k_max = in > k_max ? in : k_max;
+  }
+  int64_t rows = 0, k_max = 0;
+};
+
+// Output channels [n0, n0 + n) of a Linear: the same weight, offset.
+LinearW slice_rows(const LinearW& l, int64_t n0, int64_t n) {
+  LinearW s = l;
+  const int64_t bytes = l.dtype == DType::kI8 ? 1 : l.dtype == DType::kBF16 ? 2 : 4;
+  s.data = static_cast<const uint8_t*>(l.data) + n0 * l.in * bytes;
+  if (l.w) s.w = l.w + n0 * l.in;
+  if (l.b) s.b = l.b + n0;
+  if (l.w_scale) s.w_scale = l.w_scale + n0;
+  if (l.deq) s.deq = l.deq + n0;
+  if (l.wsum) s.wsum = l.wsum + n0;
+  s.out = n;
+  return s;
+}
+
+template <class F>
+void task_trampoline(void* arg, int task, int worker) {
+  (*static_cast<F*>(arg))(task, worker);
+}
 }  // namespace
+
+// Every Linear of the tokenizer's weights, in walk order.
+template <class F>
+void for_each_linear(TokenizerWeights* w, const ModelConfig& c, F&& fn) {
+  fn(&w->patch_embed);
+  for (uint32_t i = 0; i < c.vit_depth; ++i) {
+    VitBlockW& b = w->blocks[i];
+    LinearW* ls[4] = {&b.qkv, &b.proj, &b.fc1, &b.fc2};
+    for (LinearW* l : ls) fn(l);
+  }
+  for (LinearW& l : w->lateral) fn(&l);
+  for (LinearW& l : w->fpn) fn(&l);
+  fn(&w->bev_pos_proj);
+  for (uint32_t i = 0; i < c.enc_layers; ++i) {
+    EncLayerW& e = w->layers[i];
+    LinearW* ls[10] = {&e.sa_offsets, &e.sa_weights, &e.sa_value, &e.sa_output, &e.ca_offsets,
+                       &e.ca_weights, &e.ca_value, &e.ca_output, &e.ffn1,       &e.ffn2};
+    for (LinearW* l : ls) fn(l);
+  }
+  fn(&w->patchify);
+}
+
+template <class F>
+void Tokenizer::parallel(int n, F&& fn) const {
+  using Fn = typename std::remove_reference<F>::type;
+  run_parallel(opts_.parallel, n, &task_trampoline<Fn>, &fn);
+}
+
+void Tokenizer::linear(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy, Act act,
+                       int worker) const {
+  if (M <= 0) return;
+  if (opts_.observer) opts_.observer(opts_.observer_ctx, l.name, x, M, l.in, ldx);
+  void* pack = pack_ + static_cast<size_t>(worker) * pack_stride_;
+  switch (l.dtype) {
+    case DType::kBF16:
+      return ks_->linear_bf16(x, M, l.in, ldx, static_cast<const uint16_t*>(l.data), l.b, l.out, y, ldy, act, pack);
+    case DType::kI8:
+      return ks_->linear_s8(x, M, l.in, ldx, l.in_scale, static_cast<const int8_t*>(l.data), l.deq, l.wsum, l.b,
+                            l.out, y, ldy, act, nullptr, 0.0f, pack);
+    default:
+      return ks_->linear_f32(x, M, l.in, ldx, l.w, l.in, l.b, l.out, y, ldy, act, pack);
+  }
+}
+
+void Tokenizer::linear_rows(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,
+                            Act act) const {
+  const int64_t rows = 2 * kern::kLinearChunkM;
+  parallel(static_cast<int>(chunks(M, rows)), [&](int t, int wk) {
+    const int64_t r = t * rows, m = M - r < rows ? M - r : rows;
+    linear(l, x + r * ldx, m, ldx, y + r * ldy, ldy, act, wk);
+  });
+}
+
+const char* Tokenizer::kernel_name() const { return ks_ ? ks_->name : "none"; }
 
 // ---------------------------------------------------------------------------------------
 // Graph construction and planning
@@ -52,17 +142,19 @@ Status Tokenizer::build_graph() {
   const ModelConfig& c = cfg_;
   const int64_t cams = c.n_cams, hp = cfg_hp(c), wp = cfg_wp(c), np = cfg_np(c), d = c.vit_dim;
   const int64_t T = cams * np, C = c.c_bev, N = cfg_bev_cells(c);
+  const int64_t W = workers();  // per-worker scratch slices
   char name[40];
 
   // Image encoder.
   in_images_ = mem_.add("input.images", cams, 3, c.img_h, c.img_w);
   int x = mem_.add("vit.patch_embed", cams, hp, wp, d);
-  add_node(Op::kPatchEmbed, in_images_, -1, x, static_cast<size_t>(np) * 768, 0);
+  add_node(Op::kPatchEmbed, in_images_, -1, x, static_cast<size_t>(W * kRows * 768), 0);
   int feats[3] = {-1, -1, -1};
   for (uint32_t i = 0; i < c.vit_depth; ++i) {
     std::snprintf(name, sizeof name, "vit.block%u", i);
     const int y = mem_.add(name, cams, hp, wp, d);
-    const size_t scratch = static_cast<size_t>(T * 4 * d + kRows * (2 * d + c.vit_mlp) + np);
+    const int64_t attn = static_cast<int64_t>(kern::attention_scratch_bytes(np, d / c.vit_heads) / sizeof(float)) + 16;
+    const size_t scratch = static_cast<size_t>(T * 4 * d + W * (kRows * (2 * d + c.vit_mlp) + attn));
     add_node(Op::kVitBlock, x, -1, y, scratch, static_cast<int>(i));
     for (int k = 0; k < 3; ++k)
       if (c.vit_out_idx[k] == i) feats[k] = y;
@@ -96,7 +188,8 @@ Status Tokenizer::build_graph() {
   for (int l = 0; l < 4; ++l) {
     std::snprintf(name, sizeof name, "fpn.%d", l);
     outs[l] = mem_.add(name, cams, lh[l], lw[l], C);
-    add_node(Op::kConv, l < 3 ? pin[l] : outs[2], -1, outs[l], 0, 3 + l);  // conv 3..6: fpn_convs
+    add_node(Op::kConv, l < 3 ? pin[l] : outs[2], -1, outs[l], static_cast<size_t>(W * kRows * 9 * C),
+             3 + l);  // conv 3..6: fpn_convs, as im2col rows + Linear
     add_stage(name, outs[l]);
   }
 
@@ -120,24 +213,24 @@ Status Tokenizer::build_graph() {
 
     std::snprintf(name, sizeof name, "bev.layer%u.sa", i);
     const int sa = mem_.add(name, c.bev_h, c.bev_w, C);
-    add_node(Op::kSelfAttn, q, -1, sa, static_cast<size_t>(N * C + kRows * (2 * C + 5 * sa_hp)), static_cast<int>(i));
+    add_node(Op::kSelfAttn, q, -1, sa, static_cast<size_t>(N * C + W * kRows * (2 * C + 5 * sa_hp)), static_cast<int>(i));
     add_stage(name, sa);
 
     std::snprintf(name, sizeof name, "bev.layer%u.ca", i);
     const int ca = mem_.add(name, c.bev_h, c.bev_w, C);
-    add_node(Op::kCrossAttn, sa, v, ca, static_cast<size_t>(kRows * (2 * C + 3 * ca_hlp) + 2 * ca_hlp), static_cast<int>(i));
+    add_node(Op::kCrossAttn, sa, v, ca, static_cast<size_t>(W * kRows * (3 * C + 6 * ca_hlp + 1)), static_cast<int>(i));
     add_stage(name, ca);
 
     std::snprintf(name, sizeof name, "bev.layer%u", i);
     const int ffn = mem_.add(name, c.bev_h, c.bev_w, C);
-    add_node(Op::kFfn, ca, -1, ffn, static_cast<size_t>(kRows * c.ffn_dim), static_cast<int>(i));
+    add_node(Op::kFfn, ca, -1, ffn, static_cast<size_t>(W * kRows * c.ffn_dim), static_cast<int>(i));
     add_stage(name, ffn);
     q = ffn;
   }
 
   // Patchify to scene tokens.
   out_tokens_ = mem_.add("scene_tokens", kTokGrid, kTokGrid, c.c_tok);
-  add_node(Op::kPatchify, q, -1, out_tokens_, static_cast<size_t>(C) * c.tok_patch * c.tok_patch, 0);
+  add_node(Op::kPatchify, q, -1, out_tokens_, static_cast<size_t>(W * kTokGrid * C * c.tok_patch * c.tok_patch), 0);
   mem_.keep(out_tokens_);
   add_stage("scene_tokens", out_tokens_);
 
@@ -156,7 +249,9 @@ size_t Tokenizer::persistent_layout(size_t* off) const {
       c.n_cams * N,                                    // vis
       N,                                               // count
       N * C * sizeof(float),                           // bev_pos
-      C * 9 * C * sizeof(float), C * 9 * C * sizeof(float), C * 9 * C * sizeof(float), C * 9 * C * sizeof(float),
+      static_cast<size_t>(linear_rows_total_) * sizeof(float),    // quant_deq
+      static_cast<size_t>(linear_rows_total_) * sizeof(int32_t),  // quant_wsum
+      static_cast<size_t>(workers()) * align_up(kern::linear_pack_bytes(linear_k_max_)),  // pack
       4 * 2 * sizeof(int32_t),                         // level_hw
       4 * sizeof(int64_t),                             // level_start
   };
@@ -177,6 +272,12 @@ Status Tokenizer::plan(const ModelConfig& cfg, const TokenizerOptions& opts) {
   opts_ = opts;
   mem_.clear();
   n_nodes_ = n_stages_ = 0;
+  {
+    LinearCounter counter;  // walks into w_, which init() binds again from the model
+    bind_tokenizer_weights(cfg_, &counter, &w_);
+    linear_rows_total_ = counter.rows;
+    linear_k_max_ = counter.k_max;
+  }
   DTRT_RETURN_IF_ERROR(build_graph());
   // Lifetimes from the node order: a buffer lives from its first to its last use.
   for (int s = 0; s < n_nodes_; ++s) {
@@ -186,7 +287,7 @@ Status Tokenizer::plan(const ModelConfig& cfg, const TokenizerOptions& opts) {
   }
   DTRT_RETURN_IF_ERROR(mem_.plan(n_nodes_));
   summary_ = PlanSummary();
-  summary_.planned_bytes = mem_.planned_bytes();
+  summary_.planned_bytes = mem_.planned_bytes() > opts.min_planned_bytes ? mem_.planned_bytes() : opts.min_planned_bytes;
   summary_.lower_bound = mem_.lower_bound();
   summary_.persistent_bytes = persistent_layout(nullptr);
   summary_.arena_bytes = Arena::bytes_needed(summary_.planned_bytes, summary_.persistent_bytes);
@@ -233,9 +334,35 @@ Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, s
   vis_ = p + off[1];
   count_ = p + off[2];
   bev_pos_ = reinterpret_cast<float*>(p + off[3]);
-  for (int l = 0; l < 4; ++l) fpn_packed_[l] = reinterpret_cast<float*>(p + off[4 + l]);
-  level_hw_ = reinterpret_cast<int32_t*>(p + off[8]);
-  level_start_ = reinterpret_cast<int64_t*>(p + off[9]);
+  quant_deq_ = reinterpret_cast<float*>(p + off[4]);
+  quant_wsum_ = reinterpret_cast<int32_t*>(p + off[5]);
+  pack_ = p + off[6];
+  pack_stride_ = align_up(kern::linear_pack_bytes(linear_k_max_));
+  level_hw_ = reinterpret_cast<int32_t*>(p + off[7]);
+  level_start_ = reinterpret_cast<int64_t*>(p + off[8]);
+
+  // Kernels, and the per-channel tables of the int8 Linears.
+  if (opts.kernels != nullptr && !kern::select_kernels(opts.kernels))
+    return make_status(StatusCode::kUnsupported, "kernel set '%s' is not built in or this CPU cannot run it",
+                       opts.kernels);
+  ks_ = &kern::kernels();
+  {
+    int64_t row = 0;
+    bool overflow = false;
+    for_each_linear(&w_, cfg_, [&](LinearW* l) {
+      if (l->dtype != DType::kI8) return;
+      if (row + l->out > linear_rows_total_) {
+        overflow = true;
+        return;
+      }
+      l->deq = quant_deq_ + row;
+      l->wsum = quant_wsum_ + row;
+      row += l->out;
+      for (int64_t n = 0; n < l->out; ++n) l->deq[n] = l->in_scale * l->w_scale[n];
+      ref::weight_row_sums_s8(static_cast<const int8_t*>(l->data), l->out, l->in, l->wsum);
+    });
+    if (overflow) return make_status(StatusCode::kInternal, "int8 tables larger than planned");
+  }
 
   compute_reference_points(cfg_, rig, ref_cam_, vis_, count_);
   // Positional encoding: Fourier features through bev_pos_proj. The N×4F features are
@@ -245,8 +372,7 @@ Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, s
     return make_status(StatusCode::kInternal, "planned region too small to stage positional features");
   float* feats = reinterpret_cast<float*>(arena_.planned_base());
   bev_fourier_features(cfg_, feats);
-  ref::linear_f32(feats, N, F4, F4, w_.bev_pos_proj.w, w_.bev_pos_proj.b, C, bev_pos_, C);
-  for (int l = 0; l < 4; ++l) ref::pack_conv_weight(w_.fpn[l].w, C, C, 3, 3, fpn_packed_[l]);
+  linear(w_.bev_pos_proj, feats, N, F4, bev_pos_, C, Act::kNone, 0);
   int64_t start = 0;
   for (uint32_t l = 0; l < 4; ++l) {
     uint32_t h, w;
@@ -308,10 +434,11 @@ void Tokenizer::exec(const Node& n) {
       return;
     }
     case Op::kValueInput: return exec_value_input(n);
-    case Op::kValueProj: {
-      const LinearW& l = w_.layers[n.index].ca_value;
-      const int b = n.out;
-      ref::linear_f32(f(n.in[0]), mem_.dim(b, 0) * mem_.dim(b, 1), c.c_bev, c.c_bev, l.w, l.b, c.c_bev, f(n.out), c.c_bev);
+    case Op::kValueProj: {  // per camera, head-major [H][keys][hd]
+      const int64_t keys = mem_.dim(n.out, 1), C = c.c_bev;
+      for (uint32_t cam = 0; cam < c.n_cams; ++cam)
+        value_proj_hm(w_.layers[n.index].ca_value, f(n.in[0]) + cam * keys * C, keys, c.ca_heads,
+                      f(n.out) + cam * keys * C);
       return;
     }
     case Op::kSelfAttn: return exec_self_attn(n);
@@ -323,26 +450,30 @@ void Tokenizer::exec(const Node& n) {
 
 // Conv2d(3→d, 16×16, stride 16) as a gather of each patch in (c, ky, kx) order — the
 // weight's own order — followed by one Linear; then the learned position embedding.
+// Tasks: (camera, 64 patches).
 void Tokenizer::exec_patch_embed(const Node& n) {
   const ModelConfig& c = cfg_;
   const int64_t H = c.img_h, W = c.img_w, hp = cfg_hp(c), wp = cfg_wp(c), np = hp * wp, d = c.vit_dim;
-  float* g = f(n.scratch);  // [np][768]
-  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+  const int64_t per_cam = chunks(np, kRows);
+  parallel(static_cast<int>(c.n_cams * per_cam), [&](int t, int wk) {
+    const int64_t cam = t / per_cam, t0 = (t % per_cam) * kRows, m = np - t0 < kRows ? np - t0 : kRows;
+    float* g = f(n.scratch) + wk * kRows * 768;  // [kRows][768]
     const float* img = f(n.in[0]) + cam * 3 * H * W;
-    for (int64_t py = 0; py < hp; ++py)
-      for (int64_t px = 0; px < wp; ++px) {
-        float* row = g + (py * wp + px) * 768;
-        for (int ch = 0; ch < 3; ++ch)
-          for (int ky = 0; ky < 16; ++ky)
-            std::memcpy(row + (ch * 16 + ky) * 16, img + (ch * H + py * 16 + ky) * W + px * 16, 16 * sizeof(float));
-      }
-    float* out = f(n.out) + cam * np * d;
-    ref::linear_f32(g, np, 768, 768, w_.patch_embed.w, w_.patch_embed.b, d, out, d);
-    ref::add_f32(out, w_.pos_embed, out, np * d);
-  }
+    for (int64_t i = 0; i < m; ++i) {
+      const int64_t py = (t0 + i) / wp, px = (t0 + i) % wp;
+      float* row = g + i * 768;
+      for (int ch = 0; ch < 3; ++ch)
+        for (int ky = 0; ky < 16; ++ky)
+          std::memcpy(row + (ch * 16 + ky) * 16, img + (ch * H + py * 16 + ky) * W + px * 16, 16 * sizeof(float));
+    }
+    float* out = f(n.out) + (cam * np + t0) * d;
+    linear(w_.patch_embed, g, m, 768, out, d, Act::kNone, wk);
+    ks_->add_f32(out, w_.pos_embed + t0 * d, out, m * d);
+  });
 }
 
 // Pre-norm ViT block: y = x + proj(attn(LN1 x)); y = y + fc2(GELU(fc1(LN2 y))).
+// Tasks: row chunks for the Linears, (camera, head) for attention.
 void Tokenizer::exec_vit_block(const Node& n) {
   const ModelConfig& c = cfg_;
   const VitBlockW& bw = w_.blocks[n.index];
@@ -352,52 +483,74 @@ void Tokenizer::exec_vit_block(const Node& n) {
   float* y = f(n.out);
   float* qkv = f(n.scratch);     // [T][3d]
   float* ao = qkv + T * 3 * d;   // [T][d]
-  float* ln = ao + T * d;        // [kRows][d]
-  float* hid = ln + kRows * d;   // [kRows][mlp]
-  float* tmp = hid + kRows * mlp;  // [kRows][d]
-  float* scores = tmp + kRows * d; // [np]
-  for (int64_t r = 0; r < T; r += kRows) {
-    const int64_t m = T - r < kRows ? T - r : kRows;
-    ref::layernorm_f32(x + r * d, m, d, bw.norm1.g, bw.norm1.b, kLnEps, ln);
-    ref::linear_f32(ln, m, d, d, bw.qkv.w, bw.qkv.b, 3 * d, qkv + r * 3 * d, 3 * d);
-  }
+  float* per_worker = ao + T * d;
+  const int64_t attn = static_cast<int64_t>(kern::attention_scratch_bytes(np, hd) / sizeof(float)) + 16;
+  const int64_t slice = kRows * (2 * d + mlp) + attn;  // per worker: ln, hid, tmp, attention scratch
+  const int row_tasks = static_cast<int>(chunks(T, kRows));
+  parallel(row_tasks, [&](int t, int wk) {
+    const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;
+    float* ln = per_worker + wk * slice;
+    ks_->layernorm_f32(x + r * d, m, d, bw.norm1.g, bw.norm1.b, kLnEps, ln);
+    linear(bw.qkv, ln, m, d, qkv + r * 3 * d, 3 * d, Act::kNone, wk);
+  });
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
-  for (uint32_t cam = 0; cam < c.n_cams; ++cam)
-    for (int64_t h = 0; h < heads; ++h) {
-      const float* base = qkv + cam * np * 3 * d + h * hd;
-      ref::attention_head_f32(base, 3 * d, base + d, 3 * d, base + 2 * d, 3 * d, np, np, hd, scale, scores,
-                              ao + cam * np * d + h * hd, d);
-    }
-  ref::linear_f32(ao, T, d, d, bw.proj.w, bw.proj.b, d, y, d);
-  ref::add_f32(y, x, y, T * d);
-  for (int64_t r = 0; r < T; r += kRows) {
-    const int64_t m = T - r < kRows ? T - r : kRows;
-    ref::layernorm_f32(y + r * d, m, d, bw.norm2.g, bw.norm2.b, kLnEps, ln);
-    ref::linear_f32(ln, m, d, d, bw.fc1.w, bw.fc1.b, mlp, hid, mlp);
-    ref::gelu_f32(hid, m * mlp);
-    ref::linear_f32(hid, m, mlp, mlp, bw.fc2.w, bw.fc2.b, d, tmp, d);
-    ref::add_f32(y + r * d, tmp, y + r * d, m * d);
-  }
+  parallel(static_cast<int>(c.n_cams * heads), [&](int t, int wk) {
+    const int64_t cam = t / heads, h = t % heads;
+    float* sc = per_worker + wk * slice + kRows * (2 * d + mlp);
+    void* scratch = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(sc) + 63) / 64 * 64);
+    const float* base = qkv + cam * np * 3 * d + h * hd;
+    kern::attention_f32(*ks_, base, 3 * d, base + d, 3 * d, base + 2 * d, 3 * d, np, np, hd, scale, scratch,
+                        ao + cam * np * d + h * hd, d);
+  });
+  parallel(row_tasks, [&](int t, int wk) {
+    const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;
+    float* ln = per_worker + wk * slice;
+    float* hid = ln + kRows * d;     // [kRows][mlp]
+    float* tmp = hid + kRows * mlp;  // [kRows][d]
+    linear(bw.proj, ao + r * d, m, d, y + r * d, d, Act::kNone, wk);
+    ks_->add_f32(y + r * d, x + r * d, y + r * d, m * d);
+    ks_->layernorm_f32(y + r * d, m, d, bw.norm2.g, bw.norm2.b, kLnEps, ln);
+    linear(bw.fc1, ln, m, d, hid, mlp, Act::kNone, wk);
+    ks_->gelu_f32(hid, m * mlp);
+    linear(bw.fc2, hid, m, mlp, tmp, d, Act::kNone, wk);
+    ks_->add_f32(y + r * d, tmp, y + r * d, m * d);
+  });
 }
 
-// Convs 0..2 are the 1×1 laterals (a Linear over pixels), 3..6 the 3×3 FPN convs
-// (the last with stride 2).
+// Convs 0..2 are the 1×1 laterals (a Linear over pixels), 3..6 the 3×3 FPN convs (the last
+// with stride 2), each as im2col rows in the weight's own (ci, ky, kx) order and a Linear
+// over [Co][Ci·9], so every precision reads the model file's weight directly.
 void Tokenizer::exec_conv(const Node& n) {
   const ModelConfig& c = cfg_;
   const int in = n.in[0];
   const int out = n.out;
   const int64_t H = mem_.dim(in, 1), W = mem_.dim(in, 2), Ci = mem_.dim(in, 3), C = c.c_bev;
-  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
-    const float* src = f(n.in[0]) + cam * H * W * Ci;
-    float* dst = f(n.out) + cam * mem_.dim(out, 1) * mem_.dim(out, 2) * C;
-    if (n.index < 3) {
-      const LinearW& l = w_.lateral[n.index];
-      ref::linear_f32(src, H * W, Ci, Ci, l.w, l.b, C, dst, C);
-    } else {
-      const int l = n.index - 3;
-      ref::conv2d_nhwc_f32(src, H, W, Ci, fpn_packed_[l], w_.fpn[l].b, C, 3, 3, l == 3 ? 2 : 1, 1, dst);
-    }
+  const int64_t Ho = mem_.dim(out, 1), Wo = mem_.dim(out, 2);
+  if (n.index < 3) {
+    const LinearW& l = w_.lateral[n.index];
+    linear_rows(l, f(in), c.n_cams * H * W, Ci, f(out), C, Act::kNone);
+    return;
   }
+  const LinearW& l = w_.fpn[n.index - 3];
+  const int stride = n.index == 6 ? 2 : 1;
+  const int64_t per_cam = chunks(Ho * Wo, kRows);
+  parallel(static_cast<int>(c.n_cams * per_cam), [&](int t, int wk) {
+    const int64_t cam = t / per_cam, p0 = (t % per_cam) * kRows, m = Ho * Wo - p0 < kRows ? Ho * Wo - p0 : kRows;
+    const float* src = f(in) + cam * H * W * Ci;
+    float* col = f(n.scratch) + wk * kRows * 9 * Ci;  // [kRows][Ci·9]
+    for (int64_t i = 0; i < m; ++i) {
+      const int64_t oy = (p0 + i) / Wo, ox = (p0 + i) % Wo;
+      float* row = col + i * 9 * Ci;
+      for (int ky = 0; ky < 3; ++ky)
+        for (int kx = 0; kx < 3; ++kx) {
+          const int64_t iy = oy * stride - 1 + ky, ix = ox * stride - 1 + kx;
+          const bool inside = iy >= 0 && iy < H && ix >= 0 && ix < W;
+          const float* s = src + (iy * W + ix) * Ci;
+          for (int64_t ch = 0; ch < Ci; ++ch) row[ch * 9 + ky * 3 + kx] = inside ? s[ch] : 0.0f;
+        }
+    }
+    linear(l, col, m, 9 * Ci, f(out) + (cam * Ho * Wo + p0) * C, C, Act::kNone, wk);
+  });
 }
 
 void Tokenizer::exec_value_input(const Node& n) {
@@ -416,6 +569,18 @@ void Tokenizer::exec_value_input(const Node& n) {
     }
 }
 
+// The value projection of a deformable attention, written HEAD-MAJOR: out [H][rows][hd]
+// (one Linear per head over that head's output channels), the layout the tiled MSDA
+// kernels read. Tasks: row chunks.
+void Tokenizer::value_proj_hm(const LinearW& l, const float* x, int64_t rows, int64_t heads, float* out) {
+  const int64_t C = l.out, hd = C / heads, step = 2 * kern::kLinearChunkM;
+  parallel(static_cast<int>(chunks(rows, step)), [&](int t, int wk) {
+    const int64_t r = t * step, m = rows - r < step ? rows - r : step;
+    for (int64_t h = 0; h < heads; ++h)
+      linear(slice_rows(l, h * hd, hd), x + r * C, m, C, out + (h * rows + r) * hd, hd, Act::kNone, wk);
+  });
+}
+
 // BEV deformable self-attention (docs/model.md §4, step 1), rows in chunks of kRows.
 void Tokenizer::exec_self_attn(const Node& n) {
   const ModelConfig& c = cfg_;
@@ -423,22 +588,23 @@ void Tokenizer::exec_self_attn(const Node& n) {
   const int64_t N = cfg_bev_cells(c), C = c.c_bev, H = c.sa_heads, P = c.sa_points, hd = C / H;
   const float* query = f(n.in[0]);
   float* out = f(n.out);
-  float* val = f(n.scratch);      // [N][C]
-  float* qpos = val + N * C;      // [kRows][C]
-  float* samp = qpos + kRows * C; // [kRows][C]
-  float* off = samp + kRows * C;  // [kRows][H·P·2]
-  float* aw = off + kRows * H * P * 2;  // [kRows][H·P]
-  float* loc = aw + kRows * H * P;      // [kRows][H·P·2]
-  ref::linear_f32(query, N, C, C, e.sa_value.w, e.sa_value.b, C, val, C);
+  float* val = f(n.scratch);  // [H][N][hd] head-major values
+  const int64_t slice = kRows * (2 * C + 5 * H * P);
+  value_proj_hm(e.sa_value, query, N, H, val);
   const int32_t hw[2] = {static_cast<int32_t>(c.bev_h), static_cast<int32_t>(c.bev_w)};
   const int64_t start[1] = {0};
   const ref::MsdaLevels lv{1, hw, start};
-  for (int64_t r = 0; r < N; r += kRows) {
-    const int64_t m = N - r < kRows ? N - r : kRows;
-    ref::add_f32(query + r * C, bev_pos_ + r * C, qpos, m * C);
-    ref::linear_f32(qpos, m, C, C, e.sa_offsets.w, e.sa_offsets.b, H * P * 2, off, H * P * 2);
-    ref::linear_f32(qpos, m, C, C, e.sa_weights.w, e.sa_weights.b, H * P, aw, H * P);
-    ref::softmax_f32(aw, m * H, P);
+  parallel(static_cast<int>(chunks(N, kRows)), [&](int t, int wk) {
+    const int64_t r = t * kRows, m = N - r < kRows ? N - r : kRows;
+    float* qpos = val + N * C + wk * slice;  // [kRows][C]
+    float* samp = qpos + kRows * C;          // [kRows][C]
+    float* off = samp + kRows * C;           // [kRows][H·P·2]
+    float* aw = off + kRows * H * P * 2;     // [kRows][H·P]
+    float* loc = aw + kRows * H * P;         // [kRows][H·P·2]
+    ks_->add_f32(query + r * C, bev_pos_ + r * C, qpos, m * C);
+    linear(e.sa_offsets, qpos, m, C, off, H * P * 2, Act::kNone, wk);
+    linear(e.sa_weights, qpos, m, C, aw, H * P, Act::kNone, wk);
+    ks_->softmax_f32(aw, m * H, P, P, 1.0f);
     for (int64_t i = 0; i < m; ++i) {
       const int64_t cell = r + i, h = cell / c.bev_w, w = cell % c.bev_w;
       const float rx = (static_cast<float>(w) + 0.5f) / static_cast<float>(c.bev_w);
@@ -448,15 +614,17 @@ void Tokenizer::exec_self_attn(const Node& n) {
         loc[(i * H * P + k) * 2 + 1] = ry + off[(i * H * P + k) * 2 + 1] / static_cast<float>(c.bev_h);
       }
     }
-    ref::msda_f32(val, lv, H, hd, loc, aw, m, P, samp, false);
-    ref::linear_f32(samp, m, C, C, e.sa_output.w, e.sa_output.b, C, out + r * C, C);
-    ref::add_f32(out + r * C, query + r * C, out + r * C, m * C);
-    ref::layernorm_f32(out + r * C, m, C, e.norms[0].g, e.norms[0].b, kLnEps, out + r * C);
-  }
+    ks_->msda_hm_f32(val, N, lv, H, hd, loc, aw, m, P, samp, false);
+    linear(e.sa_output, samp, m, C, out + r * C, C, Act::kNone, wk);
+    ks_->add_f32(out + r * C, query + r * C, out + r * C, m * C);
+    ks_->layernorm_f32(out + r * C, m, C, e.norms[0].g, e.norms[0].b, kLnEps, out + r * C);
+  });
 }
 
-// Spatial cross-attention (docs/model.md §4, step 2): each cell samples every camera
-// that sees it, around that camera's projections of the cell's pillar anchors.
+// Spatial cross-attention (docs/model.md §4, step 2): each cell samples every camera that
+// sees it, around that camera's projections of the cell's pillar anchors. Queries are
+// processed in tiles of kRows cells; per tile and camera the visible cells are gathered
+// and sampled together from that camera's head-major value maps ([H][keys][hd]).
 void Tokenizer::exec_cross_attn(const Node& n) {
   const ModelConfig& c = cfg_;
   const EncLayerW& e = w_.layers[n.index];
@@ -464,38 +632,50 @@ void Tokenizer::exec_cross_attn(const Node& n) {
   const int64_t Z = c.z_anchors, hd = C / H, HLP = H * L * P;
   const int64_t keys = mem_.dim(n.in[1], 1);
   const float* query = f(n.in[0]);
-  const float* value = f(n.in[1]);
+  const float* value = f(n.in[1]);  // [n_cams][H][keys][hd]
   float* out = f(n.out);
-  float* qpos = f(n.scratch);        // [kRows][C]
-  float* slots = qpos + kRows * C;   // [kRows][C]
-  float* off = slots + kRows * C;    // [kRows][HLP·2]
-  float* aw = off + kRows * HLP * 2; // [kRows][HLP]
-  float* loc = aw + kRows * HLP;     // [HLP·2] one query, one camera
+  const int64_t slice = kRows * (3 * C + 6 * HLP + 1);
   const ref::MsdaLevels lv{static_cast<int>(L), level_hw_, level_start_};
-  for (int64_t r = 0; r < N; r += kRows) {
-    const int64_t m = N - r < kRows ? N - r : kRows;
-    ref::add_f32(query + r * C, bev_pos_ + r * C, qpos, m * C);
-    ref::linear_f32(qpos, m, C, C, e.ca_offsets.w, e.ca_offsets.b, HLP * 2, off, HLP * 2);
-    ref::linear_f32(qpos, m, C, C, e.ca_weights.w, e.ca_weights.b, HLP, aw, HLP);
-    ref::softmax_f32(aw, m * H, L * P);  // jointly over levels × points, per head
+  parallel(static_cast<int>(chunks(N, kRows)), [&](int t, int wk) {
+    const int64_t r = t * kRows, m = N - r < kRows ? N - r : kRows;
+    float* qpos = f(n.scratch) + wk * slice;  // [kRows][C]
+    float* slots = qpos + kRows * C;          // [kRows][C]
+    float* samp = slots + kRows * C;          // [kRows][C] one camera's visible cells
+    float* off = samp + kRows * C;            // [kRows][HLP·2]
+    float* aw = off + kRows * HLP * 2;        // [kRows][HLP]
+    float* loc = aw + kRows * HLP;            // [kRows][HLP·2] one camera's visible cells
+    float* awc = loc + kRows * HLP * 2;       // [kRows][HLP]
+    int32_t* idx = reinterpret_cast<int32_t*>(awc + kRows * HLP);  // [kRows]
+    ks_->add_f32(query + r * C, bev_pos_ + r * C, qpos, m * C);
+    linear(e.ca_offsets, qpos, m, C, off, HLP * 2, Act::kNone, wk);
+    linear(e.ca_weights, qpos, m, C, aw, HLP, Act::kNone, wk);
+    ks_->softmax_f32(aw, m * H, L * P, L * P, 1.0f);  // jointly over levels × points, per head
     for (int64_t i = 0; i < m * C; ++i) slots[i] = 0.0f;
-    for (uint32_t cam = 0; cam < c.n_cams; ++cam)
+    for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+      if (!(camera_valid_ >> cam & 1u)) continue;
+      int64_t nv = 0;
       for (int64_t i = 0; i < m; ++i) {
         const int64_t cell = r + i;
-        if (!vis_[cam * N + cell] || !(camera_valid_ >> cam & 1u)) continue;
+        if (!vis_[cam * N + cell]) continue;
         const float* ref_pts = ref_cam_ + (cam * N + cell) * Z * 2;  // [Z][2]
+        float* lc = loc + nv * HLP * 2;
         for (int64_t h = 0; h < H; ++h)
           for (int64_t l = 0; l < L; ++l) {
             const float wl = static_cast<float>(level_hw_[2 * l + 1]), hl = static_cast<float>(level_hw_[2 * l]);
             for (int64_t p = 0; p < P; ++p) {
               const int64_t k = (h * L + l) * P + p;
               const float* o2 = off + (i * HLP + k) * 2;
-              loc[2 * k] = ref_pts[(p % Z) * 2] + o2[0] / wl;
-              loc[2 * k + 1] = ref_pts[(p % Z) * 2 + 1] + o2[1] / hl;
+              lc[2 * k] = ref_pts[(p % Z) * 2] + o2[0] / wl;
+              lc[2 * k + 1] = ref_pts[(p % Z) * 2 + 1] + o2[1] / hl;
             }
           }
-        ref::msda_f32(value + cam * keys * C, lv, H, hd, loc, aw + i * HLP, 1, P, slots + i * C, true);
+        std::memcpy(awc + nv * HLP, aw + i * HLP, static_cast<size_t>(HLP) * sizeof(float));
+        idx[nv++] = static_cast<int32_t>(i);
       }
+      if (nv == 0) continue;
+      ks_->msda_hm_f32(value + cam * keys * C, keys, lv, H, hd, loc, awc, nv, P, samp, false);
+      for (int64_t v = 0; v < nv; ++v) ks_->add_f32(slots + idx[v] * C, samp + v * C, slots + idx[v] * C, C);
+    }
     for (int64_t i = 0; i < m; ++i) {
       // Cameras that see the cell and delivered this frame (count_ when all did).
       uint32_t seen = count_[r + i];
@@ -506,10 +686,10 @@ void Tokenizer::exec_cross_attn(const Node& n) {
       const float cnt = static_cast<float>(seen > 0 ? seen : 1);
       for (int64_t ch = 0; ch < C; ++ch) slots[i * C + ch] /= cnt;
     }
-    ref::linear_f32(slots, m, C, C, e.ca_output.w, e.ca_output.b, C, out + r * C, C);
-    ref::add_f32(out + r * C, query + r * C, out + r * C, m * C);
-    ref::layernorm_f32(out + r * C, m, C, e.norms[1].g, e.norms[1].b, kLnEps, out + r * C);
-  }
+    linear(e.ca_output, slots, m, C, out + r * C, C, Act::kNone, wk);
+    ks_->add_f32(out + r * C, query + r * C, out + r * C, m * C);
+    ks_->layernorm_f32(out + r * C, m, C, e.norms[1].g, e.norms[1].b, kLnEps, out + r * C);
+  });
 }
 
 void Tokenizer::exec_ffn(const Node& n) {
@@ -518,31 +698,31 @@ void Tokenizer::exec_ffn(const Node& n) {
   const int64_t N = cfg_bev_cells(c), C = c.c_bev, F = c.ffn_dim;
   const float* x = f(n.in[0]);
   float* out = f(n.out);
-  float* hid = f(n.scratch);  // [kRows][F]
-  for (int64_t r = 0; r < N; r += kRows) {
-    const int64_t m = N - r < kRows ? N - r : kRows;
-    ref::linear_f32(x + r * C, m, C, C, e.ffn1.w, e.ffn1.b, F, hid, F);
-    ref::relu_f32(hid, m * F);
-    ref::linear_f32(hid, m, F, F, e.ffn2.w, e.ffn2.b, C, out + r * C, C);
-    ref::add_f32(out + r * C, x + r * C, out + r * C, m * C);
-    ref::layernorm_f32(out + r * C, m, C, e.norms[2].g, e.norms[2].b, kLnEps, out + r * C);
-  }
+  parallel(static_cast<int>(chunks(N, kRows)), [&](int t, int wk) {
+    const int64_t r = t * kRows, m = N - r < kRows ? N - r : kRows;
+    float* hid = f(n.scratch) + wk * kRows * F;  // [kRows][F]
+    linear(e.ffn1, x + r * C, m, C, hid, F, Act::kRelu, wk);
+    linear(e.ffn2, hid, m, F, out + r * C, C, Act::kNone, wk);
+    ks_->add_f32(out + r * C, x + r * C, out + r * C, m * C);
+    ks_->layernorm_f32(out + r * C, m, C, e.norms[2].g, e.norms[2].b, kLnEps, out + r * C);
+  });
 }
 
-// Conv2d(C → c_tok, p×p, stride p): gather each patch in (c, dy, dx) order, one Linear row.
+// Conv2d(C → c_tok, p×p, stride p): gather each patch in (c, dy, dx) order, one Linear over
+// a row of 32 tokens. Tasks: token rows.
 void Tokenizer::exec_patchify(const Node& n) {
   const ModelConfig& c = cfg_;
   const int64_t C = c.c_bev, p = c.tok_patch, W = c.bev_w, K = C * p * p;
   const float* bev = f(n.in[0]);
-  float* g = f(n.scratch);  // [C·p·p]
-  for (uint32_t i = 0; i < kTokGrid; ++i)
-    for (uint32_t j = 0; j < kTokGrid; ++j) {
+  parallel(static_cast<int>(kTokGrid), [&](int i, int wk) {
+    float* g = f(n.scratch) + wk * kTokGrid * K;  // [32][C·p·p]
+    for (uint32_t j = 0; j < kTokGrid; ++j)
       for (int64_t ch = 0; ch < C; ++ch)
         for (int64_t dy = 0; dy < p; ++dy)
-          for (int64_t dx = 0; dx < p; ++dx) g[(ch * p + dy) * p + dx] = bev[((p * i + dy) * W + p * j + dx) * C + ch];
-      ref::linear_f32(g, 1, K, K, w_.patchify.w, w_.patchify.b, c.c_tok, f(n.out) + (i * kTokGrid + j) * c.c_tok,
-                      c.c_tok);
-    }
+          for (int64_t dx = 0; dx < p; ++dx)
+            g[j * K + (ch * p + dy) * p + dx] = bev[((p * i + dy) * W + p * j + dx) * C + ch];
+    linear(w_.patchify, g, kTokGrid, K, f(n.out) + i * kTokGrid * c.c_tok, c.c_tok, Act::kNone, wk);
+  });
 }
 
 }  // namespace dtrt

@@ -3,7 +3,7 @@
 // the config; every intermediate tensor and every node's scratch is a buffer with a
 // lifetime in node steps, placed by the static planner into the caller's arena.
 //
-//   static Tokenizer tok;                           // ~60 KB of fixed tables
+//   static Tokenizer tok;                           // ~120 KB of fixed tables
 //   tok.plan(cfg, opts);  n = tok.required_arena_bytes();
 //   tok.init(model, rig, arena, n, opts);           // binds weights, precomputes geometry
 //   fill tok.input() [n_cams][3][H][W];  tok.run();  read tok.scene_tokens() [32][32][c_tok]
@@ -16,11 +16,13 @@
 #include "runtime/core/arena.h"
 #include "runtime/core/config.h"
 #include "runtime/core/model_file.h"
+#include "runtime/core/parallel.h"
 #include "runtime/core/planner.h"
 #include "runtime/graph/graph_memory.h"
 #include "runtime/core/tensor.h"
 #include "runtime/geometry/rig.h"
 #include "runtime/graph/weights.h"
+#include "runtime/kernels/dispatch.h"
 
 namespace dtrt {
 
@@ -29,6 +31,22 @@ struct TokenizerOptions {
   // of the frame so it can be read after run(): for golden tests and debugging. Costs
   // arena; off in production, where only the scene tokens survive.
   bool keep_stages = false;
+  // Reserve at least this many bytes for the planned region (0: exactly what the plan
+  // needs). The Pipeline's full mode uses it so that the decoder can reuse the region
+  // after the tokenizer's frame (runtime/graph/pipeline.h).
+  size_t min_planned_bytes = 0;
+  // Worker threads: a pool made once by the caller (tools/common/thread_pool.h) and handed
+  // in; the runtime only calls parallel_for. Null: everything on the calling thread. The
+  // arena grows by one set of per-worker scratch per worker.
+  const Parallel* parallel = nullptr;
+  // Kernel set (runtime/kernels/dispatch.h): null or "auto" for the best this CPU has;
+  // "scalar", "avx2", "avx512", "neon" to force one (init fails if it cannot run here).
+  const char* kernels = nullptr;
+  // Called before every Linear/conv with its fp32 input rows (calibration in dt-quant,
+  // per-layer errors in dt-accuracy). The name is the weight tensor's. With a pool it may
+  // be called from several workers at once. Null in production.
+  void (*observer)(void* ctx, const char* weight, const float* x, int64_t rows, int64_t cols, int64_t ld) = nullptr;
+  void* observer_ctx = nullptr;
 };
 
 struct PlanSummary {
@@ -70,6 +88,9 @@ class Tokenizer {
   const char* buffer_name(int i) const { return mem_.name(i); }
   const PlanBuffer& buffer_plan(int i) const { return mem_.plan_of(i); }
   const ModelConfig& config() const { return cfg_; }
+  const Arena& arena() const { return arena_; }  // after init: the planned region, the guards
+  const char* kernel_name() const;  // the kernel set init chose (e.g. "x86-avx512")
+  const TokenizerWeights& weights() const { return w_; }
 
  private:
   enum class Op : uint8_t {
@@ -103,6 +124,18 @@ class Tokenizer {
   void exec_cross_attn(const Node& n);
   void exec_ffn(const Node& n);
   void exec_patchify(const Node& n);
+  void value_proj_hm(const LinearW& l, const float* x, int64_t rows, int64_t heads, float* out);
+
+  // y[M, out] = act(x[M, in] · Wᵀ + b) in the layer's stored precision, on the calling
+  // worker (its slice of the pack scratch). linear_rows splits M over the pool.
+  void linear(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy, ref::Act act,
+              int worker) const;
+  void linear_rows(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,
+                   ref::Act act) const;
+  // Runs fn(task, worker) for task in [0, n) on the pool (or inline).
+  template <class F>
+  void parallel(int n, F&& fn) const;
+  int workers() const { return parallel_workers(opts_.parallel); }
 
   ModelConfig cfg_{};
   TokenizerOptions opts_{};
@@ -125,7 +158,12 @@ class Tokenizer {
   uint8_t* vis_ = nullptr;       // [n_cams][N] camera sees the cell at some anchor
   uint8_t* count_ = nullptr;     // [N] cameras that see the cell
   float* bev_pos_ = nullptr;     // [N][C] positional encoding
-  float* fpn_packed_[4] = {};    // [C][3][3][C] FPN 3×3 weights, packed for the conv kernel
+  uint8_t* pack_ = nullptr;      // [workers][pack_stride_] the Linear kernels' packed-input scratch
+  size_t pack_stride_ = 0;
+  float* quant_deq_ = nullptr;   // [Σ out] int8 Linears: in_scale · w_scale, per output channel
+  int32_t* quant_wsum_ = nullptr;  // [Σ out] int8 Linears: Σ_k q_w
+  int64_t linear_rows_total_ = 0, linear_k_max_ = 0;  // over every Linear of the config (plan)
+  const kern::KernelSet* ks_ = nullptr;
   int32_t* level_hw_ = nullptr;  // [4][2]
   int64_t* level_start_ = nullptr;  // [4]
 };

@@ -3,6 +3,9 @@
 #include <cstdio>
 #include <cstring>
 
+#include "runtime/graph/decoder_weights.h"
+#include "runtime/kernels/quant_types.h"
+
 namespace dtrt {
 
 namespace {
@@ -35,7 +38,14 @@ struct Walker {
     char n[kDtmNameBytes];
     LinearW l;
     std::snprintf(n, sizeof n, "%s.weight", p);
-    l.w = t(n, out, in, kh, kw);
+    if (in == 0) {  // a norm: gamma and beta
+      l.w = t(n, out);
+    } else {
+      const int64_t shape[4] = {out, in, kh, kw};
+      b->bind_linear(n, kh == 0 ? 2 : 4, shape, &l);
+      l.out = out;
+      l.in = in * (kh ? kh : 1) * (kw ? kw : 1);
+    }
     std::snprintf(n, sizeof n, "%s.bias", p);
     l.b = t(n, out);
     return l;
@@ -93,7 +103,65 @@ namespace {
 
 class ModelBinder final : public WeightBinder {
  public:
-  explicit ModelBinder(const ModelFile& m) : model_(m) {}
+  explicit ModelBinder(const ModelFile& m) : model_(m) {
+    const DtmTensor* r = m.find(kQuantRecordsTensor);
+    if (r == nullptr) return;
+    ++bound_;
+    if (r->dtype != static_cast<uint32_t>(DType::kU8) || r->ndim != 1 || r->nbytes % sizeof(QuantRecord) != 0) {
+      fail(make_status(StatusCode::kBadModelFile, "'%s' must be U8 [n·%zu]", kQuantRecordsTensor, sizeof(QuantRecord)));
+      return;
+    }
+    records_ = static_cast<const QuantRecord*>(m.payload(*r));
+    n_records_ = static_cast<uint32_t>(r->nbytes / sizeof(QuantRecord));
+    for (uint32_t i = 0; i < n_records_; ++i)
+      if (std::memchr(records_[i].weight, 0, sizeof records_[i].weight) == nullptr ||
+          !(records_[i].in_scale >= 0.0f && records_[i].in_scale < 1e30f)) {
+        fail(make_status(StatusCode::kBadModelFile, "quant record %u: name not terminated or bad in_scale", i));
+        n_records_ = 0;
+        return;
+      }
+  }
+
+  void bind_linear(const char* name, int ndim, const int64_t* shape, LinearW* out) override {
+    const DtmTensor* t = model_.find(name);
+    if (t == nullptr || t->dtype == static_cast<uint32_t>(DType::kF32)) {
+      out->w = bind(name, ndim, shape);  // reports missing / shape errors
+      out->data = out->w;
+      out->dtype = DType::kF32;
+      out->name = t ? t->name : nullptr;
+      return;
+    }
+    ++bound_;
+    if (!shape_ok(*t, name, ndim, shape)) return;
+    out->name = t->name;
+    out->data = model_.payload(*t);
+    out->w = nullptr;
+    if (t->dtype == static_cast<uint32_t>(DType::kBF16)) {
+      out->dtype = DType::kBF16;
+      return;
+    }
+    if (t->dtype != static_cast<uint32_t>(DType::kI8) || (t->flags & kDtmFlagPerChannelScales) == 0) {
+      fail(make_status(StatusCode::kUnsupported, "Linear weight '%s' is %s; f32, bf16 or int8 with per-channel scales",
+                       name, dtype_traits(static_cast<DType>(t->dtype)).name));
+      return;
+    }
+    out->dtype = DType::kI8;
+    out->w_scale = model_.scales(*t);
+    for (uint32_t i = 0; i < t->n_scales; ++i)
+      if (!(out->w_scale[i] > 0.0f && out->w_scale[i] < 1e30f)) {
+        fail(make_status(StatusCode::kBadModelFile, "int8 weight '%s': scale %u is not a positive number", name, i));
+        return;
+      }
+    const QuantRecord* rec = nullptr;
+    for (uint32_t i = 0; i < n_records_ && rec == nullptr; ++i)
+      if (std::strncmp(records_[i].weight, name, sizeof records_[i].weight) == 0) rec = &records_[i];
+    if (rec == nullptr || !(rec->in_scale > 0.0f)) {
+      fail(make_status(StatusCode::kBadModelFile, "int8 weight '%s' has no input scale in '%s'", name,
+                       kQuantRecordsTensor));
+      return;
+    }
+    out->in_scale = rec->in_scale;
+  }
 
   const float* bind(const char* name, int ndim, const int64_t* shape) override {
     ++bound_;
@@ -102,6 +170,12 @@ class ModelBinder final : public WeightBinder {
     if (t->dtype != static_cast<uint32_t>(DType::kF32))
       return fail(make_status(StatusCode::kUnsupported, "tensor '%s' is %s; this runtime build reads f32 only", name,
                               dtype_traits(static_cast<DType>(t->dtype)).name));
+    if (!shape_ok(*t, name, ndim, shape)) return nullptr;
+    return static_cast<const float*>(model_.payload(*t));
+  }
+
+  bool shape_ok(const DtmTensor& tt, const char* name, int ndim, const int64_t* shape) {
+    const DtmTensor* t = &tt;
     bool same = static_cast<int>(t->ndim) == ndim;
     for (int i = 0; same && i < ndim; ++i) same = t->shape[i] == static_cast<uint64_t>(shape[i]);
     if (!same) {
@@ -110,17 +184,21 @@ class ModelBinder final : public WeightBinder {
       int64_t g[kDtmMaxDims];
       for (uint32_t i = 0; i < t->ndim; ++i) g[i] = t->shape[i];
       format_shape(got, sizeof got, static_cast<int>(t->ndim), g);
-      return fail(make_status(StatusCode::kShapeMismatch, "tensor '%s' has shape %s, the config (%s) needs %s", name,
-                              got, model_.config.preset, want));
+      fail(make_status(StatusCode::kShapeMismatch, "tensor '%s' has shape %s, the config (%s) needs %s", name, got,
+                       model_.config.preset, want));
+      return false;
     }
-    return static_cast<const float*>(model_.payload(*t));
+    return true;
   }
 
-  Status finish() const {
+  // `decoder`: what count_decoder_tensors said about the decoder's tensors, which a file
+  // may hold besides the tokenizer's (all or none; runtime/graph/decoder_weights.h).
+  Status finish(const Status& decoder, uint32_t decoder_tensors) const {
     if (!status_.ok()) return status_;
-    if (bound_ != model_.n_tensors)
+    if (!decoder.ok()) return decoder;
+    if (bound_ + decoder_tensors != model_.n_tensors)
       return make_status(StatusCode::kBadModelFile, "model file has %u tensors, the config uses %u", model_.n_tensors,
-                         bound_);
+                         bound_ + decoder_tensors);
     return Status::Ok();
   }
 
@@ -140,16 +218,43 @@ class ModelBinder final : public WeightBinder {
   const ModelFile& model_;
   Status status_;
   uint32_t bound_ = 0;
+  const QuantRecord* records_ = nullptr;
+  uint32_t n_records_ = 0;
+};
+
+class LinearLister final : public WeightBinder {
+ public:
+  LinearLister(void (*fn)(void*, const char*, int64_t, int64_t), void* ctx) : fn_(fn), ctx_(ctx) {}
+  const float* bind(const char*, int, const int64_t*) override { return nullptr; }
+  void bind_linear(const char* name, int ndim, const int64_t* shape, LinearW*) override {
+    int64_t in = 1;
+    for (int i = 1; i < ndim; ++i) in *= shape[i];
+    fn_(ctx_, name, shape[0], in);
+  }
+
+ private:
+  void (*fn_)(void*, const char*, int64_t, int64_t);
+  void* ctx_;
 };
 
 }  // namespace
+
+void list_linear_weights(const ModelConfig& cfg, void (*fn)(void* ctx, const char* name, int64_t out, int64_t in),
+                         void* ctx) {
+  if (cfg.vit_depth > kMaxVitDepth || cfg.enc_layers > kMaxEncLayers) return;
+  LinearLister lister(fn, ctx);
+  TokenizerWeights w;
+  bind_tokenizer_weights(cfg, &lister, &w);
+}
 
 Status bind_from_model(const ModelFile& model, TokenizerWeights* out) {
   if (model.config.vit_depth > kMaxVitDepth || model.config.enc_layers > kMaxEncLayers)
     return make_status(StatusCode::kUnsupported, "config too deep for this build");
   ModelBinder binder(model);
   bind_tokenizer_weights(model.config, &binder, out);
-  return binder.finish();
+  uint32_t decoder_tensors = 0;
+  const Status decoder = count_decoder_tensors(model, &decoder_tensors);
+  return binder.finish(decoder, decoder_tensors);
 }
 
 }  // namespace dtrt

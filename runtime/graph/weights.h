@@ -10,9 +10,21 @@
 
 namespace dtrt {
 
+// A Linear (or conv) weight in whichever precision the model file stores it
+// (runtime/kernels/quant_types.h): `w` is the fp32 weight when dtype is f32 and null
+// otherwise; `data` always points at the stored weight.
 struct LinearW {
-  const float* w = nullptr;  // [out, in] (convs: [out, in, kh, kw])
-  const float* b = nullptr;  // [out]
+  const float* w = nullptr;  // f32 only: [out, in] (convs: [out, in, kh, kw])
+  const float* b = nullptr;  // [out], always fp32
+  DType dtype = DType::kF32;
+  const void* data = nullptr;        // the stored weight: f32, bf16 or int8 [out, in·kh·kw]
+  const float* w_scale = nullptr;    // int8: [out] per-output-channel scales
+  float in_scale = 0.0f;             // int8: per-tensor input scale (quant.records)
+  const char* name = nullptr;        // the weight tensor's name (in the model file)
+  int64_t out = 0, in = 0;           // rows, and inputs per row (in·kh·kw)
+  // Filled by the graph at init (persistent arena): int8 only.
+  float* deq = nullptr;       // [out] in_scale · w_scale
+  int32_t* wsum = nullptr;    // [out] Σ_k q_w
 };
 struct NormW {
   const float* g = nullptr;  // [C]
@@ -51,6 +63,13 @@ struct TokenizerWeights {
 class WeightBinder {
  public:
   virtual const float* bind(const char* name, int ndim, const int64_t* shape) = 0;
+  // A Linear/conv weight, which may be stored in any precision; the default binds it as
+  // fp32 through bind(). The walker marks which weights are Linears this way.
+  virtual void bind_linear(const char* name, int ndim, const int64_t* shape, LinearW* out) {
+    out->w = bind(name, ndim, shape);
+    out->data = out->w;
+    out->dtype = DType::kF32;
+  }
 
  protected:
   ~WeightBinder() = default;
@@ -59,8 +78,16 @@ class WeightBinder {
 // Walks every weight of the tokenizer in a fixed order.
 void bind_tokenizer_weights(const ModelConfig& cfg, WeightBinder* binder, TokenizerWeights* out);
 
-// Binds from a parsed model file: every tensor must exist, be fp32 and have exactly the
-// shape the config implies, and the file may hold no tensor the config does not use.
+// Binds from a parsed model file: every tensor must exist and have exactly the shape the
+// config implies; Linear weights may be f32, bf16 or int8 (int8 with per-channel scales and
+// an input scale in "quant.records"), every other tensor f32; and the file may hold no
+// tensor the config does not use (besides "quant.records", and the decoder's tensors: all
+// of them or none, checked by count_decoder_tensors in runtime/graph/decoder_weights.h).
 Status bind_from_model(const ModelFile& model, TokenizerWeights* out);
+
+// Calls fn(ctx, name) for the weight name of every Linear/conv of the tokenizer, in walk
+// order (what dt-quant may quantise).
+void list_linear_weights(const ModelConfig& cfg, void (*fn)(void* ctx, const char* name, int64_t out, int64_t in),
+                         void* ctx);
 
 }  // namespace dtrt

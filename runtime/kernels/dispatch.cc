@@ -1,5 +1,7 @@
 #include "runtime/kernels/dispatch.h"
 
+#include "runtime/kernels/quant_types.h"
+
 #include <cstring>
 
 #include "runtime/kernels/ref/norm_act.h"
@@ -186,4 +188,19 @@ const KernelSet* neon_kernels() { return nullptr; }
 #endif
 
 }  // namespace kern
+}  // namespace dtrt
+
+namespace dtrt {
+
+const WeightFormat* weight_format(DType t) {
+  static constexpr WeightFormat kFormats[] = {
+      {DType::kF32, "fp32", 4, 1, 4, false},
+      {DType::kBF16, "bf16", 2, 2, 2, false},
+      {DType::kI8, "int8", 1, 4, 1, true},
+  };
+  for (const WeightFormat& f : kFormats)
+    if (f.dtype == t) return &f;
+  return nullptr;
+}
+
 }  // namespace dtrt
