@@ -216,8 +216,9 @@ struct RayGen {
 
 }  // namespace
 
-SyntheticScene make_synthetic_scene(const SceneSpec& spec) {
-  SyntheticScene s;
+void make_synthetic_scene_into(const SceneSpec& spec, SyntheticScene* out) {
+  SyntheticScene& s = *out;
+  s.objects.clear();
   SplitMix64 rng(spec.seed);
   s.checker_phase[0] = rng.uniform(0.0, 2.0);
   s.checker_phase[1] = rng.uniform(0.0, 2.0);
@@ -255,6 +256,11 @@ SyntheticScene make_synthetic_scene(const SceneSpec& spec) {
     hue_rgb(rng.uniform(), o.rgb);
     s.objects.push_back(o);
   }
+}
+
+SyntheticScene make_synthetic_scene(const SceneSpec& spec) {
+  SyntheticScene s;
+  make_synthetic_scene_into(spec, &s);
   return s;
 }
 
@@ -365,6 +371,31 @@ Status render_synthetic_frames(const Rig& rig, uint32_t img_h, uint32_t img_w, u
   } catch (const std::exception& e) {
     return make_status(StatusCode::kInternal, "render_synthetic_frames: %s", e.what());
   }
+}
+
+Status render_synthetic_camera_rgb8(const SyntheticScene& scene, const RigCamera& cam, uint32_t img_h,
+                                    uint32_t img_w, uint8_t* rgb, size_t stride) {
+  if (!rgb) return make_status(StatusCode::kInvalidArgument, "render_synthetic_camera_rgb8: null output");
+  if (img_h == 0 || img_w == 0 || img_h > kMaxSide || img_w > kMaxSide || stride < 3u * img_w)
+    return make_status(StatusCode::kInvalidArgument, "render_synthetic_camera_rgb8: image %ux%u, stride %zu", img_w,
+                       img_h, stride);
+  RayGen g;
+  if (!g.init(cam, img_h, img_w)) return make_status(StatusCode::kBadRig, "camera %s: degenerate intrinsics", cam.name);
+  for (uint32_t v = 0; v < img_h; ++v) {
+    uint8_t* row = rgb + static_cast<size_t>(v) * stride;
+    for (uint32_t u = 0; u < img_w; ++u) {
+      double o[3], d[3];
+      g.ray(u + 0.5, v + 0.5, o, d);
+      const RayHit h = trace_synthetic_ray(scene, o, d);
+      for (int ch = 0; ch < 3; ++ch) {
+        double x = h.rgb[ch];
+        if (!(x > 0.0)) x = 0.0;
+        if (x > 1.0) x = 1.0;
+        row[3 * u + static_cast<uint32_t>(ch)] = static_cast<uint8_t>(std::floor(x * 255.0 + 0.5));
+      }
+    }
+  }
+  return Status::Ok();
 }
 
 namespace {

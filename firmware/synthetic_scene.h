@@ -40,6 +40,10 @@ struct SyntheticScene {
 
 // The scene for a seed (objects, pattern phases).
 SyntheticScene make_synthetic_scene(const SceneSpec& spec);
+// The same scene written into *out, reusing its storage: no heap allocation once
+// out->objects has capacity for 12 objects (the synthetic camera source builds a new
+// scene every frame this way).
+void make_synthetic_scene_into(const SceneSpec& spec, SyntheticScene* out);
 
 struct RayHit {
   enum Kind { kSky, kGround, kObject };
@@ -62,6 +66,12 @@ Status camera_pixel_ray(const RigCamera& cam, uint32_t img_h, uint32_t img_w, do
 // Renders every camera of the rig: out is [n_cams][3][img_h][img_w] floats, RGB
 // normalised with the ImageNet mean (0.485, 0.456, 0.406) and std (0.229, 0.224, 0.225).
 Status render_synthetic_frames(const Rig& rig, uint32_t img_h, uint32_t img_w, uint64_t seed, float* out);
+
+// Renders one camera as 8-bit RGB (bytes R G B, rows `stride` bytes apart) with the same
+// rays as render_synthetic_frames: what a camera of that rig would deliver. Allocates
+// nothing (the synthetic camera source, firmware/synthetic_source.h).
+Status render_synthetic_camera_rgb8(const SyntheticScene& scene, const RigCamera& cam, uint32_t img_h,
+                                    uint32_t img_w, uint8_t* rgb, size_t stride);
 
 // Writes one normalised [3][img_h][img_w] image as a binary PPM (un-normalised, clamped).
 Status write_ppm(const std::string& path, const float* image_chw, uint32_t img_h, uint32_t img_w);

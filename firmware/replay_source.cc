@@ -1,0 +1,338 @@
+#include "firmware/replay_source.h"
+
+#include <dirent.h>
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+#include <string>
+
+namespace dtrt {
+
+namespace {
+
+constexpr char kDtrawMagic[8] = {'D', 'T', 'R', 'A', 'W', '\0', '\0', '\0'};
+constexpr uint32_t kDtrawVersion = 1;
+
+size_t align64(size_t n) { return (n + 63) / 64 * 64; }
+
+bool write_all(int fd, const void* p, size_t n) {
+  const uint8_t* b = static_cast<const uint8_t*>(p);
+  while (n > 0) {
+    const ssize_t w = ::write(fd, b, n);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) return false;
+    b += w;
+    n -= static_cast<size_t>(w);
+  }
+  return true;
+}
+
+bool is_dir(const char* path) {
+  struct stat st;
+  return ::stat(path, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+void sleep_until(uint64_t t_ns) {
+  timespec ts;
+  ts.tv_sec = static_cast<time_t>(t_ns / 1000000000ull);
+  ts.tv_nsec = static_cast<long>(t_ns % 1000000000ull);
+  clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr);
+}
+
+// Binary PPM (P6, maxval 255): header fields separated by whitespace and # comments.
+bool parse_ppm(const std::vector<uint8_t>& f, uint32_t* w, uint32_t* h, size_t* data_at) {
+  size_t i = 0;
+  auto skip = [&]() {
+    for (;;) {
+      while (i < f.size() && (f[i] == ' ' || f[i] == '\t' || f[i] == '\n' || f[i] == '\r')) ++i;
+      if (i < f.size() && f[i] == '#') {
+        while (i < f.size() && f[i] != '\n') ++i;
+        continue;
+      }
+      return;
+    }
+  };
+  auto number = [&](uint32_t* out) {
+    skip();
+    uint64_t v = 0;
+    size_t start = i;
+    while (i < f.size() && f[i] >= '0' && f[i] <= '9' && v < 1000000) v = v * 10 + (f[i++] - '0');
+    *out = static_cast<uint32_t>(v);
+    return i > start;
+  };
+  if (f.size() < 2 || f[0] != 'P' || f[1] != '6') return false;
+  i = 2;
+  uint32_t maxval = 0;
+  if (!number(w) || !number(h) || !number(&maxval) || maxval != 255) return false;
+  if (i >= f.size()) return false;
+  ++i;  // the single whitespace byte before the pixels
+  *data_at = i;
+  return f.size() - i >= static_cast<size_t>(*w) * *h * 3;
+}
+
+}  // namespace
+
+DtrawHeader dtraw_header(const ImageLayout& l) {
+  DtrawHeader h;
+  std::memset(&h, 0, sizeof h);
+  std::memcpy(h.magic, kDtrawMagic, 8);
+  h.version = kDtrawVersion;
+  h.header_bytes = 64;
+  h.format = static_cast<uint32_t>(l.format);
+  h.width = l.width, h.height = l.height;
+  h.stride[0] = l.stride[0], h.stride[1] = l.stride[1];
+  h.matrix = static_cast<uint32_t>(l.matrix);
+  const size_t b0 = image_plane_bytes(l, 0), b1 = image_plane_bytes(l, 1);
+  h.plane1_offset = b1 ? static_cast<uint32_t>(align64(b0)) : 0;
+  h.frame_bytes = static_cast<uint32_t>(b1 ? h.plane1_offset + b1 : b0);
+  h.record_bytes = static_cast<uint32_t>(align64(64 + h.frame_bytes));
+  return h;
+}
+
+Status parse_dtraw_header(const uint8_t* bytes, size_t size, ImageLayout* layout, DtrawHeader* out) {
+  if (size < 64) return make_status(StatusCode::kInvalidArgument, "raw dump: %zu bytes, shorter than the 64-byte header", size);
+  DtrawHeader h;
+  std::memcpy(&h, bytes, 64);
+  if (std::memcmp(h.magic, kDtrawMagic, 8) != 0) return make_status(StatusCode::kInvalidArgument, "raw dump: bad magic (not a .dtraw file)");
+  if (h.version != kDtrawVersion) return make_status(StatusCode::kUnsupported, "raw dump: version %u (this build reads 1)", h.version);
+  if (h.header_bytes != 64 || h.reserved[0] || h.reserved[1] || h.reserved[2])
+    return make_status(StatusCode::kInvalidArgument, "raw dump: bad header_bytes or reserved fields");
+  if (h.format > static_cast<uint32_t>(PixelFormat::kBGR24) || h.matrix > static_cast<uint32_t>(YuvMatrix::kBt709Full))
+    return make_status(StatusCode::kInvalidArgument, "raw dump: unknown format %u or matrix %u", h.format, h.matrix);
+  ImageLayout l;
+  l.format = static_cast<PixelFormat>(h.format);
+  l.width = h.width, l.height = h.height;
+  l.stride[0] = h.stride[0], l.stride[1] = h.stride[1];
+  l.matrix = static_cast<YuvMatrix>(h.matrix);
+  DTRT_RETURN_IF_ERROR(validate_image_layout(l));
+  const DtrawHeader want = dtraw_header(l);
+  if (h.plane1_offset != want.plane1_offset || h.frame_bytes != want.frame_bytes || h.record_bytes != want.record_bytes)
+    return make_status(StatusCode::kInvalidArgument, "raw dump: record sizes do not match the layout %s %ux%u",
+                       pixel_format_name(l.format), l.width, l.height);
+  *layout = l;
+  *out = h;
+  return Status::Ok();
+}
+
+Status FrameRecorder::open(const char* path, const ImageLayout& layout) {
+  close();
+  DTRT_RETURN_IF_ERROR(validate_image_layout(layout));
+  std::snprintf(path_, sizeof path_, "%s", path);
+  fd_ = ::open(path, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd_ < 0) return make_status(StatusCode::kIoError, "cannot create %s: %s", path, std::strerror(errno));
+  layout_ = layout;
+  h_ = dtraw_header(layout);
+  frames_ = 0;
+  if (!write_all(fd_, &h_, sizeof h_)) return make_status(StatusCode::kIoError, "writing %s: %s", path, std::strerror(errno));
+  return Status::Ok();
+}
+
+Status FrameRecorder::write(const CameraFrame& frame) {
+  if (fd_ < 0) return make_status(StatusCode::kInvalidArgument, "recorder not open");
+  static const uint8_t kZeros[64] = {0};
+  uint8_t rec[64] = {0};
+  for (int i = 0; i < 8; ++i) {
+    rec[i] = static_cast<uint8_t>(frame.timestamp_ns >> (8 * i));
+    rec[8 + i] = static_cast<uint8_t>(frame.sequence >> (8 * i));
+  }
+  const size_t b0 = image_plane_bytes(layout_, 0), b1 = image_plane_bytes(layout_, 1);
+  if (frame.image.bytes[0] < b0 || (b1 && frame.image.bytes[1] < b1))
+    return make_status(StatusCode::kInvalidArgument, "recorder %s: short frame", path_);
+  bool ok = write_all(fd_, rec, 64) && write_all(fd_, frame.image.plane[0], b0);
+  size_t at = b0;
+  if (ok && b1) {
+    ok = write_all(fd_, kZeros, h_.plane1_offset - b0) && write_all(fd_, frame.image.plane[1], b1);
+    at = h_.plane1_offset + b1;
+  }
+  for (size_t pad = h_.record_bytes - 64 - at; ok && pad > 0;) {
+    const size_t n = pad < 64 ? pad : 64;
+    ok = write_all(fd_, kZeros, n);
+    pad -= n;
+  }
+  if (!ok) return make_status(StatusCode::kIoError, "writing %s: %s", path_, std::strerror(errno));
+  ++frames_;
+  return Status::Ok();
+}
+
+void FrameRecorder::close() {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+}
+
+ReplaySource::~ReplaySource() { stop(); }
+
+Status ReplaySource::open_dtraw(const char* file) {
+  const int fd = ::open(file, O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return make_status(StatusCode::kIoError, "replay %s: cannot open: %s", file, std::strerror(errno));
+  struct stat st;
+  if (fstat(fd, &st) != 0 || st.st_size < 64) {
+    ::close(fd);
+    return make_status(StatusCode::kInvalidArgument, "replay %s: not a raw dump (too short)", file);
+  }
+  map_bytes_ = static_cast<size_t>(st.st_size);
+  map_ = mmap(nullptr, map_bytes_, PROT_READ, MAP_PRIVATE, fd, 0);
+  ::close(fd);
+  if (map_ == MAP_FAILED) {
+    map_ = nullptr;
+    return make_status(StatusCode::kIoError, "replay %s: mmap: %s", file, std::strerror(errno));
+  }
+  DtrawHeader h;
+  Status s = parse_dtraw_header(static_cast<const uint8_t*>(map_), map_bytes_, &layout_, &h);
+  if (!s.ok()) return make_status(s.code, "replay %s: %s", file, s.message);
+  record_bytes_ = h.record_bytes;
+  frame_offset_ = 64;
+  plane1_offset_ = h.plane1_offset;
+  n_frames_ = (map_bytes_ - 64) / record_bytes_;
+  if (n_frames_ == 0 || (map_bytes_ - 64) % record_bytes_ != 0)
+    return make_status(StatusCode::kInvalidArgument, "replay %s: %zu bytes of records is not a whole number of %zu-byte records",
+                       file, map_bytes_ - 64, record_bytes_);
+  first_ = static_cast<const uint8_t*>(map_) + 64;
+  return Status::Ok();
+}
+
+Status ReplaySource::open_ppm_dir(const char* dir) {
+  DIR* d = opendir(dir);
+  if (!d) return make_status(StatusCode::kIoError, "replay %s: cannot open the directory: %s", dir, std::strerror(errno));
+  std::vector<std::string> names;
+  while (dirent* e = readdir(d)) {
+    const size_t n = std::strlen(e->d_name);
+    if (n > 4 && std::strcmp(e->d_name + n - 4, ".ppm") == 0) names.emplace_back(e->d_name);
+  }
+  closedir(d);
+  std::sort(names.begin(), names.end());
+  if (names.empty()) return make_status(StatusCode::kInvalidArgument, "replay %s: no frames.dtraw and no .ppm files", dir);
+  if (names.size() > 100000) return make_status(StatusCode::kInvalidArgument, "replay %s: too many files", dir);
+  uint32_t w0 = 0, h0 = 0;
+  for (size_t i = 0; i < names.size(); ++i) {
+    const std::string path = std::string(dir) + "/" + names[i];
+    FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) return make_status(StatusCode::kIoError, "replay %s: %s", path.c_str(), std::strerror(errno));
+    std::vector<uint8_t> bytes;
+    uint8_t buf[65536];
+    size_t n;
+    while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) bytes.insert(bytes.end(), buf, buf + n);
+    std::fclose(f);
+    uint32_t w, h;
+    size_t at;
+    if (!parse_ppm(bytes, &w, &h, &at))
+      return make_status(StatusCode::kInvalidArgument, "replay %s: not a binary PPM (P6, maxval 255)", path.c_str());
+    if (i == 0) {
+      w0 = w, h0 = h;
+      layout_ = ImageLayout();
+      layout_.format = PixelFormat::kRGB24;
+      layout_.width = w, layout_.height = h, layout_.stride[0] = 3 * w;
+      Status s = validate_image_layout(layout_);
+      if (!s.ok()) return make_status(s.code, "replay %s: %s", path.c_str(), s.message);
+      record_bytes_ = align64(3u * w * h);
+      if (static_cast<double>(record_bytes_) * static_cast<double>(names.size()) > 4.0e9)
+        return make_status(StatusCode::kInvalidArgument, "replay %s: more than 4 GB of frames", dir);
+      ppm_.assign(record_bytes_ * names.size(), 0);
+    } else if (w != w0 || h != h0) {
+      return make_status(StatusCode::kInvalidArgument, "replay %s: %ux%u, the first frame is %ux%u", path.c_str(), w, h, w0, h0);
+    }
+    std::memcpy(ppm_.data() + i * record_bytes_, bytes.data() + at, 3u * w * h);
+  }
+  from_ppm_ = true;
+  frame_offset_ = 0;
+  n_frames_ = names.size();
+  first_ = ppm_.data();
+  return Status::Ok();
+}
+
+Status ReplaySource::open() {
+  stop();
+  if (is_dir(opts_.path)) {
+    char f[256];
+    std::snprintf(f, sizeof f, "%s/frames.dtraw", opts_.path);
+    if (::access(f, R_OK) == 0) return open_dtraw(f);
+    return open_ppm_dir(opts_.path);
+  }
+  return open_dtraw(opts_.path);
+}
+
+Status ReplaySource::start() {
+  if (!first_) return make_status(StatusCode::kInvalidArgument, "replay %s: start before open", opts_.path);
+  started_ = true;
+  t0_ = monotonic_ns();
+  period_ns_ = opts_.fps ? 1000000000ull / opts_.fps : 0;
+  next_ = 0;
+  return Status::Ok();
+}
+
+uint64_t ReplaySource::next_ready_ns() const {
+  if (delivered_ >= opts_.stall_after || (!opts_.loop && next_ >= n_frames_)) return UINT64_MAX;
+  return period_ns_ ? t0_ + next_ * period_ns_ : 0;
+}
+
+FrameWait ReplaySource::next_frame(uint64_t deadline_ns, CameraFrame* frame, Status* error) {
+  if (!started_) {
+    if (error) *error = make_status(StatusCode::kInvalidArgument, "replay %s: not started", opts_.path);
+    return FrameWait::kError;
+  }
+  if (!opts_.loop && next_ >= n_frames_) return FrameWait::kEnd;
+  uint64_t now = monotonic_ns();
+  const uint64_t due = next_ready_ns();
+  if (due > now) {
+    if (due == UINT64_MAX || deadline_ns == 0 || due > deadline_ns) {
+      if (deadline_ns > now) sleep_until(deadline_ns);
+      return FrameWait::kTimeout;
+    }
+    sleep_until(due);
+    now = monotonic_ns();
+    if (now < due) return FrameWait::kTimeout;
+  }
+  uint64_t k = next_, stamp = now;
+  if (period_ns_) {
+    const uint64_t latest = (now - t0_) / period_ns_;
+    if (latest > k) {
+      stats.seq_gaps += latest - k;
+      k = latest;
+    }
+    stamp = t0_ + k * period_ns_;
+  }
+  if (!opts_.loop && k >= n_frames_) {
+    next_ = k;
+    return FrameWait::kEnd;
+  }
+  const uint64_t index = k % n_frames_;
+  const uint8_t* rec = first_ + index * record_bytes_;
+  const uint8_t* data = rec + (from_ppm_ ? 0 : frame_offset_);
+  frame->image = ImageRef();
+  frame->image.plane[0] = data;
+  frame->image.bytes[0] = image_plane_bytes(layout_, 0);
+  if (image_plane_count(layout_) > 1) {
+    frame->image.plane[1] = data + plane1_offset_;
+    frame->image.bytes[1] = image_plane_bytes(layout_, 1);
+  }
+  frame->timestamp_ns = stamp;
+  frame->sequence = k;
+  frame->buffer = static_cast<int32_t>(index);
+  next_ = k + 1;
+  ++delivered_;
+  ++stats.frames;
+  return FrameWait::kFrame;
+}
+
+void ReplaySource::stop() {
+  if (map_) munmap(map_, map_bytes_);
+  map_ = nullptr;
+  map_bytes_ = 0;
+  started_ = false;
+}
+
+void ReplaySource::describe(char* buf, size_t n) const {
+  char rate[24] = "on demand";
+  if (opts_.fps) std::snprintf(rate, sizeof rate, "%u fps", opts_.fps);
+  std::snprintf(buf, n, "replay %s (%s, %llu frames) %s %ux%u, %s%s", opts_.path, from_ppm_ ? "PPM files" : "raw dump",
+                static_cast<unsigned long long>(n_frames_), pixel_format_name(layout_.format), layout_.width,
+                layout_.height, rate, opts_.loop ? ", looping" : "");
+}
+
+}  // namespace dtrt

@@ -1,0 +1,232 @@
+#include "firmware/token_sink.h"
+
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <new>
+
+namespace dtrt {
+
+namespace {
+
+constexpr char kRingMagic[8] = {'D', 'T', 'R', 'I', 'N', 'G', '\0', '\0'};
+
+bool write_all(int fd, const void* p, size_t n) {
+  const uint8_t* b = static_cast<const uint8_t*>(p);
+  while (n > 0) {
+    const ssize_t w = ::write(fd, b, n);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) return false;
+    b += w;
+    n -= static_cast<size_t>(w);
+  }
+  return true;
+}
+
+size_t align64(size_t n) { return (n + 63) / 64 * 64; }
+
+}  // namespace
+
+uint64_t ring_checksum(const uint8_t* bytes, size_t n) {
+  uint64_t h = 0xcbf29ce484222325ull;
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    uint64_t w;
+    std::memcpy(&w, bytes + i, 8);
+    h = (h ^ w) * 0x100000001b3ull;
+    h ^= h >> 29;
+  }
+  for (; i < n; ++i) h = (h ^ bytes[i]) * 0x100000001b3ull;
+  return h;
+}
+
+Status FileSink::open(const char* file, const char* dir) {
+  const bool has_file = file && *file, has_dir = dir && *dir;
+  if (has_file == has_dir) return make_status(StatusCode::kInvalidArgument, "file sink: give a file or a directory");
+  if (has_file) {
+    if (std::strlen(file) + 5 >= sizeof file_) return make_status(StatusCode::kInvalidArgument, "file sink: path too long");
+    std::snprintf(file_, sizeof file_, "%s", file);
+  } else {
+    struct stat st;
+    if (::stat(dir, &st) != 0 || !S_ISDIR(st.st_mode))
+      return make_status(StatusCode::kIoError, "--out-dir %s: not a directory", dir);
+    if (std::strlen(dir) + 32 >= sizeof dir_) return make_status(StatusCode::kInvalidArgument, "file sink: path too long");
+    std::snprintf(dir_, sizeof dir_, "%s", dir);
+  }
+  return Status::Ok();
+}
+
+Status FileSink::publish(const TokenFileHeader& header, const void* payload) {
+  DTRT_RETURN_IF_ERROR(validate_token_header(header));
+  if (file_[0]) std::snprintf(last_, sizeof last_, "%s", file_);
+  else std::snprintf(last_, sizeof last_, "%s/tokens_%06llu.dtt", dir_, static_cast<unsigned long long>(header.frame_id));
+  char tmp[sizeof last_ + 8];
+  std::snprintf(tmp, sizeof tmp, "%s.tmp", last_);
+  const int fd = ::open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return make_status(StatusCode::kIoError, "cannot create %s: %s", tmp, std::strerror(errno));
+  uint8_t h[kTokenHeaderBytes];
+  encode_token_header(header, h);
+  bool ok = write_all(fd, h, sizeof h) && write_all(fd, payload, token_payload_bytes(header));
+  if (::close(fd) != 0) ok = false;
+  if (!ok || ::rename(tmp, last_) != 0) {
+    const int e = errno;
+    ::unlink(tmp);
+    return make_status(StatusCode::kIoError, "writing %s failed: %s", last_, std::strerror(e));
+  }
+  ++written_;
+  return Status::Ok();
+}
+
+void FileSink::describe(char* buf, size_t n) const {
+  if (file_[0]) std::snprintf(buf, n, "file %s (replaced every frame set)", file_);
+  else std::snprintf(buf, n, "files %s/tokens_NNNNNN.dtt", dir_);
+}
+
+Status ShmRingSink::open(const char* name, uint32_t slots, size_t payload_bytes) {
+  close();
+  if (!name || name[0] != '/' || std::strchr(name + 1, '/') || std::strlen(name) < 2 || std::strlen(name) >= sizeof name_)
+    return make_status(StatusCode::kInvalidArgument, "--shm %s: the name must look like /drivetok (one leading slash)",
+                       name ? name : "(null)");
+  if (slots < 2 || slots > 256) return make_status(StatusCode::kInvalidArgument, "--shm-slots %u: 2..256", slots);
+  std::snprintf(name_, sizeof name_, "%s", name);
+  slots_ = slots;
+  payload_bytes_ = payload_bytes;
+  slot_bytes_ = static_cast<uint32_t>(align64(sizeof(ShmSlotHeader) + kTokenHeaderBytes + payload_bytes));
+  bytes_ = sizeof(ShmRingHeader) + static_cast<size_t>(slots) * slot_bytes_;
+  shm_unlink(name_);  // a stale ring of an earlier run
+  const int fd = shm_open(name_, O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+  if (fd < 0) return make_status(StatusCode::kIoError, "shm_open %s: %s", name_, std::strerror(errno));
+  if (ftruncate(fd, static_cast<off_t>(bytes_)) != 0) {
+    const int e = errno;
+    ::close(fd);
+    shm_unlink(name_);
+    return make_status(StatusCode::kIoError, "ftruncate %s: %s", name_, std::strerror(e));
+  }
+  void* m = mmap(nullptr, bytes_, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
+  ::close(fd);
+  if (m == MAP_FAILED) {
+    shm_unlink(name_);
+    return make_status(StatusCode::kIoError, "mmap %s: %s", name_, std::strerror(errno));
+  }
+  base_ = static_cast<uint8_t*>(m);
+  std::memset(base_, 0, bytes_);  // also touches every page now rather than in the loop
+  ShmRingHeader* h = new (base_) ShmRingHeader();
+  std::memcpy(h->magic, kRingMagic, 8);
+  h->version = kShmRingVersion;
+  h->header_bytes = sizeof(ShmRingHeader);
+  h->slot_count = slots;
+  h->slot_bytes = slot_bytes_;
+  h->payload_bytes = static_cast<uint32_t>(payload_bytes);
+  h->writer_pid = static_cast<uint32_t>(getpid());
+  for (uint32_t i = 0; i < slots; ++i) new (base_ + sizeof(ShmRingHeader) + static_cast<size_t>(i) * slot_bytes_) ShmSlotHeader();
+  h->published.store(0, std::memory_order_relaxed);
+  h->state.store(1, std::memory_order_release);
+  next_ = 0;
+  return Status::Ok();
+}
+
+Status ShmRingSink::publish(const TokenFileHeader& header, const void* payload) {
+  if (!base_) return make_status(StatusCode::kInvalidArgument, "shm ring not open");
+  DTRT_RETURN_IF_ERROR(validate_token_header(header));
+  if (token_payload_bytes(header) != payload_bytes_)
+    return make_status(StatusCode::kShapeMismatch, "shm ring %s: %zu payload bytes, the ring holds %zu", name_,
+                       token_payload_bytes(header), payload_bytes_);
+  const uint64_t k = next_++;
+  uint8_t* slot = base_ + sizeof(ShmRingHeader) + static_cast<size_t>(k % slots_) * slot_bytes_;
+  ShmSlotHeader* sh = reinterpret_cast<ShmSlotHeader*>(slot);
+  uint8_t* data = slot + sizeof(ShmSlotHeader);
+  sh->seq.store(2 * k + 1, std::memory_order_relaxed);
+  std::atomic_thread_fence(std::memory_order_release);
+  encode_token_header(header, data);
+  std::memcpy(data + kTokenHeaderBytes, payload, payload_bytes_);
+  sh->frame_index = k;
+  sh->checksum = ring_checksum(data, kTokenHeaderBytes + payload_bytes_);
+  sh->seq.store(2 * k + 2, std::memory_order_release);
+  reinterpret_cast<ShmRingHeader*>(base_)->published.store(k + 1, std::memory_order_release);
+  return Status::Ok();
+}
+
+void ShmRingSink::close() {
+  if (!base_) return;
+  reinterpret_cast<ShmRingHeader*>(base_)->state.store(2, std::memory_order_release);
+  munmap(base_, bytes_);
+  shm_unlink(name_);
+  base_ = nullptr;
+}
+
+void ShmRingSink::describe(char* buf, size_t n) const {
+  std::snprintf(buf, n, "shared-memory ring %s (%u slots of %u bytes)", name_, slots_, slot_bytes_);
+}
+
+Status ShmRingReader::open(const char* name) {
+  close();
+  const int fd = shm_open(name, O_RDONLY | O_CLOEXEC, 0);
+  if (fd < 0) return make_status(StatusCode::kIoError, "shm_open %s: %s", name, std::strerror(errno));
+  struct stat st;
+  if (fstat(fd, &st) != 0 || st.st_size < static_cast<off_t>(sizeof(ShmRingHeader))) {
+    ::close(fd);
+    return make_status(StatusCode::kInvalidArgument, "%s: not a token ring (too small)", name);
+  }
+  bytes_ = static_cast<size_t>(st.st_size);
+  void* m = mmap(nullptr, bytes_, PROT_READ, MAP_SHARED, fd, 0);
+  ::close(fd);
+  if (m == MAP_FAILED) return make_status(StatusCode::kIoError, "mmap %s: %s", name, std::strerror(errno));
+  base_ = static_cast<uint8_t*>(m);
+  hdr_ = reinterpret_cast<ShmRingHeader*>(base_);
+  if (std::memcmp(hdr_->magic, kRingMagic, 8) != 0 || hdr_->version != kShmRingVersion ||
+      hdr_->header_bytes != sizeof(ShmRingHeader) || hdr_->slot_count == 0 || hdr_->slot_bytes % 64 != 0 ||
+      hdr_->slot_bytes < sizeof(ShmSlotHeader) + kTokenHeaderBytes + hdr_->payload_bytes ||
+      sizeof(ShmRingHeader) + static_cast<size_t>(hdr_->slot_count) * hdr_->slot_bytes > bytes_) {
+    close();
+    return make_status(StatusCode::kInvalidArgument, "%s: not a version-%u token ring", name, kShmRingVersion);
+  }
+  return Status::Ok();
+}
+
+void ShmRingReader::close() {
+  if (base_) munmap(base_, bytes_);
+  base_ = nullptr;
+  hdr_ = nullptr;
+}
+
+Status ShmRingReader::read_latest(uint64_t* last_index, uint8_t* out, size_t out_bytes, bool* got, uint64_t* torn) {
+  *got = false;
+  if (!hdr_) return make_status(StatusCode::kInvalidArgument, "ring reader not open");
+  const size_t n = kTokenHeaderBytes + hdr_->payload_bytes;
+  if (out_bytes < n) return make_status(StatusCode::kInvalidArgument, "ring reader: buffer of %zu < %zu bytes", out_bytes, n);
+  for (int attempt = 0; attempt < 100; ++attempt) {
+    const uint64_t p = hdr_->published.load(std::memory_order_acquire);
+    if (p == 0) return Status::Ok();
+    const uint64_t k = p - 1;
+    if (*last_index != UINT64_MAX && k <= *last_index) return Status::Ok();
+    const uint8_t* slot = base_ + sizeof(ShmRingHeader) + static_cast<size_t>(k % hdr_->slot_count) * hdr_->slot_bytes;
+    const ShmSlotHeader* sh = reinterpret_cast<const ShmSlotHeader*>(slot);
+    const uint64_t s1 = sh->seq.load(std::memory_order_acquire);
+    if (s1 != 2 * k + 2) {  // being rewritten for a newer frame set: look again
+      if (torn) ++*torn;
+      continue;
+    }
+    std::memcpy(out, slot + sizeof(ShmSlotHeader), n);
+    const uint64_t sum = sh->checksum;
+    std::atomic_thread_fence(std::memory_order_acquire);
+    const uint64_t s2 = sh->seq.load(std::memory_order_relaxed);
+    if (s2 != s1) {
+      if (torn) ++*torn;
+      continue;
+    }
+    if (ring_checksum(out, n) != sum)
+      return make_status(StatusCode::kInternal, "ring: frame set %llu passed the seqlock but fails its checksum",
+                         static_cast<unsigned long long>(k));
+    *last_index = k;
+    *got = true;
+    return Status::Ok();
+  }
+  return Status::Ok();  // the writer kept lapping us; try again later
+}
+
+}  // namespace dtrt
