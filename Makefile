@@ -98,6 +98,17 @@ $(call bin_name,$(1)): $(call obj,$(1)) $(LIB_HOST) $(LIB_RT)
 endef
 $(foreach m,$(MAINS) $(TESTMAINS),$(eval $(call program_rule,$(m))))
 
+# libcamera (Debian's 0.0.3) for firmware/libcamera_source.cc only, on host builds where
+# pkg-config finds it (elsewhere the file builds a stub that says so); the programs that
+# link the camera factory (firmware/camera_factory.cc) get its libraries.
+ifeq ($(CROSS),)
+LIBCAMERA_LIBS := $(shell pkg-config --libs libcamera 2>/dev/null)
+endif
+ifneq ($(LIBCAMERA_LIBS),)
+$(BUILD)/obj/firmware/libcamera_source.o: CXXFLAGS += -DDT_HAVE_LIBCAMERA $(patsubst -I%,-isystem %,$(shell pkg-config --cflags libcamera))
+$(BUILD)/bin/drivetok $(BUILD)/bin/dt-test-loop-alloc: LDLIBS += $(LIBCAMERA_LIBS)
+endif
+
 # GoogleTest: the system library on the host; built from Debian's sources (/usr/src/googletest)
 # with the cross compiler for a cross build.
 ifneq ($(CROSS),)
