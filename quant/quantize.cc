@@ -61,6 +61,13 @@ std::map<std::string, DType> precision_plan(const ModelConfig& cfg, DType base,
   std::map<std::string, DType> plan;
   for (const std::string& n : list.names) {
     DType d = base;
+    if (n == "bev_embedding.weight") {  // a table, not a Linear: bf16 at most (docs/quantization.md)
+      d = base == DType::kF32 ? DType::kF32 : DType::kBF16;
+      for (const PrecisionOverride& o : overrides)
+        if (glob_match(o.glob, n) && o.dtype != DType::kI8) d = o.dtype;
+      plan[n] = d;
+      continue;
+    }
     if (base == DType::kI8 &&
         (n.find("sampling_offsets") != std::string::npos || n.find("attention_weights") != std::string::npos))
       d = DType::kBF16;

@@ -7,6 +7,7 @@
 
 #include "runtime/geometry/geometry.h"
 #include "runtime/kernels/dispatch.h"
+#include "runtime/kernels/quant_types.h"
 #include "runtime/kernels/ref/conv2d.h"
 #include "runtime/kernels/ref/gemm.h"
 #include "runtime/kernels/ref/msda.h"
@@ -53,27 +54,6 @@ void task_trampoline(void* arg, int task, int worker) {
   (*static_cast<F*>(arg))(task, worker);
 }
 }  // namespace
-
-// Every Linear of the tokenizer's weights, in walk order.
-template <class F>
-void for_each_linear(TokenizerWeights* w, const ModelConfig& c, F&& fn) {
-  fn(&w->patch_embed);
-  for (uint32_t i = 0; i < c.vit_depth; ++i) {
-    VitBlockW& b = w->blocks[i];
-    LinearW* ls[4] = {&b.qkv, &b.proj, &b.fc1, &b.fc2};
-    for (LinearW* l : ls) fn(l);
-  }
-  for (LinearW& l : w->lateral) fn(&l);
-  for (LinearW& l : w->fpn) fn(&l);
-  fn(&w->bev_pos_proj);
-  for (uint32_t i = 0; i < c.enc_layers; ++i) {
-    EncLayerW& e = w->layers[i];
-    LinearW* ls[10] = {&e.sa_offsets, &e.sa_weights, &e.sa_value, &e.sa_output, &e.ca_offsets,
-                       &e.ca_weights, &e.ca_value, &e.ca_output, &e.ffn1,       &e.ffn2};
-    for (LinearW* l : ls) fn(l);
-  }
-  fn(&w->patchify);
-}
 
 template <class F>
 void Tokenizer::parallel(int n, F&& fn) const {
@@ -203,7 +183,8 @@ Status Tokenizer::build_graph() {
 
   // BEV encoder layers.
   const int64_t query_shape[2] = {N, C};
-  bev_query0_ = mem_.add_external("bev.query0", 2, query_shape);  // the bev_embedding weight itself
+  bev_query0_ = mem_.add("bev.query0", 2, query_shape);  // bev_embedding, widened to fp32 per frame
+  add_node(Op::kQueryInit, -1, -1, bev_query0_, 0, 0);
   int q = bev_query0_;
   const int64_t sa_hp = c.sa_heads * c.sa_points, ca_hlp = c.ca_heads * c.ca_levels * c.ca_points;
   for (uint32_t i = 0; i < c.enc_layers; ++i) {
@@ -328,7 +309,6 @@ Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, s
     return make_status(StatusCode::kArenaTooSmall, "arena is %zu bytes, this model and rig need %zu", arena_bytes,
                        summary_.arena_bytes);
   mem_.bind(arena_.planned_base());
-  mem_.set_external(bev_query0_, w_.bev_embedding);
 
   ref_cam_ = reinterpret_cast<float*>(p + off[0]);
   vis_ = p + off[1];
@@ -349,18 +329,21 @@ Status Tokenizer::init(const ModelFile& model, const Rig& rig, uint8_t* arena, s
   {
     int64_t row = 0;
     bool overflow = false;
-    for_each_linear(&w_, cfg_, [&](LinearW* l) {
-      if (l->dtype != DType::kI8) return;
+    LinearW* lins[kMaxVitDepth * 4 + 16 + kMaxEncLayers * 10];
+    const int nl = collect_linears(&w_, cfg_, lins, static_cast<int>(sizeof lins / sizeof lins[0]));
+    for (int i = 0; i < nl; ++i) {
+      LinearW* l = lins[i];
+      if (l->dtype != DType::kI8) continue;
       if (row + l->out > linear_rows_total_) {
         overflow = true;
-        return;
+        break;
       }
       l->deq = quant_deq_ + row;
       l->wsum = quant_wsum_ + row;
       row += l->out;
       for (int64_t n = 0; n < l->out; ++n) l->deq[n] = l->in_scale * l->w_scale[n];
       ref::weight_row_sums_s8(static_cast<const int8_t*>(l->data), l->out, l->in, l->wsum);
-    });
+    }
     if (overflow) return make_status(StatusCode::kInternal, "int8 tables larger than planned");
   }
 
@@ -445,6 +428,18 @@ void Tokenizer::exec(const Node& n) {
     case Op::kCrossAttn: return exec_cross_attn(n);
     case Op::kFfn: return exec_ffn(n);
     case Op::kPatchify: return exec_patchify(n);
+    case Op::kQueryInit: {
+      const LinearW& t = w_.bev_embedding_q;
+      float* q = f(n.out);
+      const int64_t count = t.out * t.in;
+      if (t.dtype == DType::kBF16) {
+        const uint16_t* src = static_cast<const uint16_t*>(t.data);
+        for (int64_t i = 0; i < count; ++i) q[i] = bf16_to_f32(src[i]);
+      } else {
+        std::memcpy(q, t.data, static_cast<size_t>(count) * sizeof(float));
+      }
+      return;
+    }
   }
 }
 

@@ -95,7 +95,7 @@ class Tokenizer {
  private:
   enum class Op : uint8_t {
     kPatchEmbed, kVitBlock, kUpsample2x, kMaxPool, kConv, kUpsampleAdd,
-    kValueInput, kValueProj, kSelfAttn, kCrossAttn, kFfn, kPatchify,
+    kValueInput, kValueProj, kSelfAttn, kCrossAttn, kFfn, kPatchify, kQueryInit,
   };
   struct Node {
     Op op;

@@ -59,6 +59,12 @@ struct Walker {
   }
 };
 
+void b_table(WeightBinder* b, const char* name, const int64_t* shape, LinearW* out) {
+  b->bind_linear(name, 2, shape, out);
+  out->out = shape[0];
+  out->in = shape[1];
+}
+
 }  // namespace
 
 void bind_tokenizer_weights(const ModelConfig& c, WeightBinder* binder, TokenizerWeights* w) {
@@ -77,7 +83,11 @@ void bind_tokenizer_weights(const ModelConfig& c, WeightBinder* binder, Tokenize
   }
   for (unsigned l = 0; l < 3; ++l) w->lateral[l] = k.lin(k.name("img_neck.lateral_convs.%u.conv", l), C, d, 1, 1);
   for (unsigned l = 0; l < 4; ++l) w->fpn[l] = k.lin(k.name("img_neck.fpn_convs.%u.conv", l), C, C, 3, 3);
-  w->bev_embedding = k.t("bev_embedding.weight", cfg_bev_cells(c), C);
+  {  // the BEV query table may be stored bf16 (dt-quant does for bf16 and int8 models)
+    const int64_t shape[2] = {cfg_bev_cells(c), C};
+    b_table(k.b, "bev_embedding.weight", shape, &w->bev_embedding_q);
+    w->bev_embedding = w->bev_embedding_q.w;
+  }
   w->bev_pos_proj = k.lin("bev_pos_proj", C, 4 * c.pos_freqs);
   w->cams_embeds = k.t("transformer.cams_embeds", c.n_cams, C);
   w->level_embeds = k.t("transformer.level_embeds", kFpnLevels, C);
@@ -238,6 +248,29 @@ class LinearLister final : public WeightBinder {
 };
 
 }  // namespace
+
+int collect_linears(TokenizerWeights* w, const ModelConfig& c, LinearW** out, int max) {
+  int n = 0;
+  auto add = [&](LinearW* l) {
+    if (n < max) out[n++] = l;
+  };
+  add(&w->patch_embed);
+  for (uint32_t i = 0; i < c.vit_depth && i < kMaxVitDepth; ++i) {
+    VitBlockW& b = w->blocks[i];
+    add(&b.qkv), add(&b.proj), add(&b.fc1), add(&b.fc2);
+  }
+  for (LinearW& l : w->lateral) add(&l);
+  for (LinearW& l : w->fpn) add(&l);
+  add(&w->bev_pos_proj);
+  for (uint32_t i = 0; i < c.enc_layers && i < kMaxEncLayers; ++i) {
+    EncLayerW& e = w->layers[i];
+    LinearW* ls[10] = {&e.sa_offsets, &e.sa_weights, &e.sa_value, &e.sa_output, &e.ca_offsets,
+                       &e.ca_weights, &e.ca_value, &e.ca_output, &e.ffn1,       &e.ffn2};
+    for (LinearW* l : ls) add(l);
+  }
+  add(&w->patchify);
+  return n;
+}
 
 void list_linear_weights(const ModelConfig& cfg, void (*fn)(void* ctx, const char* name, int64_t out, int64_t in),
                          void* ctx) {

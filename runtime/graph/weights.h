@@ -50,7 +50,8 @@ struct TokenizerWeights {
   VitBlockW blocks[kMaxVitDepth];
   LinearW lateral[3];             // [C, d, 1, 1]
   LinearW fpn[4];                 // [C, C, 3, 3]
-  const float* bev_embedding = nullptr;  // [N, C]
+  const float* bev_embedding = nullptr;  // [N, C] when stored f32 (else null)
+  LinearW bev_embedding_q;               // the same table in its stored precision (f32 or bf16)
   LinearW bev_pos_proj;           // [C, 4·pos_freqs]
   const float* cams_embeds = nullptr;    // [n_cams, C]
   const float* level_embeds = nullptr;   // [4, C]
@@ -63,8 +64,8 @@ struct TokenizerWeights {
 class WeightBinder {
  public:
   virtual const float* bind(const char* name, int ndim, const int64_t* shape) = 0;
-  // A Linear/conv weight, which may be stored in any precision; the default binds it as
-  // fp32 through bind(). The walker marks which weights are Linears this way.
+  // A weight that may be stored quantised (every Linear/conv weight, and the BEV query
+  // table, which dt-quant stores bf16); the default binds it as fp32 through bind().
   virtual void bind_linear(const char* name, int ndim, const int64_t* shape, LinearW* out) {
     out->w = bind(name, ndim, shape);
     out->data = out->w;
@@ -84,6 +85,11 @@ void bind_tokenizer_weights(const ModelConfig& cfg, WeightBinder* binder, Tokeni
 // tensor the config does not use (besides "quant.records", and the decoder's tensors: all
 // of them or none, checked by count_decoder_tensors in runtime/graph/decoder_weights.h).
 Status bind_from_model(const ModelFile& model, TokenizerWeights* out);
+
+// Pointers to every Linear/conv of bound weights, in walk order (patch_embed, ViT blocks
+// qkv/proj/fc1/fc2, laterals, FPN convs, bev_pos_proj, per encoder layer the eight
+// attention Linears and the two FFN Linears, patchify). Returns the count (≤ max).
+int collect_linears(TokenizerWeights* w, const ModelConfig& cfg, LinearW** out, int max);
 
 // Calls fn(ctx, name) for the weight name of every Linear/conv of the tokenizer, in walk
 // order (what dt-quant may quantise).
