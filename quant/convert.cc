@@ -64,7 +64,17 @@ Status convert_fp32(const SafetensorsFile& st, const ModelConfig& cfg, const std
   }
   std::set<std::string> used;
   out->clear();
+  // The decoder's tensors are all or nothing: a checkpoint without any of them converts to
+  // a tokenizer-only model (which cannot run in full mode), a partial set is an error.
+  std::set<std::string> decoder_names;
+  bool has_decoder = false;
+  for (const NamedTensor& d : list_decoder_weights(cfg)) {
+    decoder_names.insert(d.name);
+    has_decoder = has_decoder || by_ours.count(d.name) > 0;
+  }
+  report->decoder_absent = !decoder_names.empty() && !has_decoder;
   for (const NamedTensor& want : list_weights(cfg)) {
+    if (!has_decoder && decoder_names.count(want.name)) continue;
     auto it = by_ours.find(want.name);
     if (it == by_ours.end())
       return make_status(StatusCode::kMissingTensor, "checkpoint has no tensor '%s'", want.name.c_str());

@@ -17,6 +17,9 @@ Status config_for_checkpoint(const SafetensorsFile& st, const std::string& prese
 
 struct ConvertReport {
   std::vector<std::string> ignored;  // checkpoint tensors the tokenizer does not use
+  // The config has a decoder but the checkpoint holds none of its tensors: the model file
+  // is tokenizer-only (tokenize mode only).
+  bool decoder_absent = false;
 };
 
 // Every weight the config needs must be present with exactly its shape (F32 or BF16 in

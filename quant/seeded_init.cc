@@ -2,7 +2,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <memory>
 
+#include "runtime/graph/decoder_weights.h"
 #include "runtime/graph/weights.h"
 
 namespace dtrt {
@@ -63,6 +65,16 @@ std::vector<NamedTensor> list_weights(const ModelConfig& cfg) {
   Lister lister;
   TokenizerWeights w;
   bind_tokenizer_weights(cfg, &lister, &w);
+  std::vector<NamedTensor> dec = list_decoder_weights(cfg);
+  lister.list.insert(lister.list.end(), dec.begin(), dec.end());
+  return lister.list;
+}
+
+std::vector<NamedTensor> list_decoder_weights(const ModelConfig& cfg) {
+  Lister lister;
+  if (cfg.dec_blocks == 0 || cfg.dec_blocks > static_cast<uint32_t>(kMaxDecBlocks)) return lister.list;
+  std::unique_ptr<DecoderWeights> w(new DecoderWeights());
+  bind_decoder_weights(cfg, &lister, w.get());
   return lister.list;
 }
 

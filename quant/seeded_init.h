@@ -18,8 +18,11 @@ struct NamedTensor {
 // Every weight the config needs (bind_tokenizer_weights order), seeded.
 std::vector<NamedTensor> make_seeded_weights(const ModelConfig& cfg, uint64_t seed);
 
-// The weight list alone (names and shapes), e.g. for docs and dt-quant checks.
+// The weight list alone (names and shapes), e.g. for docs and dt-quant checks: the
+// tokenizer's, then the decoder's and heads' when the config has a decoder (dec_blocks > 0).
 std::vector<NamedTensor> list_weights(const ModelConfig& cfg);
+// The decoder's and heads' part of that list alone (empty when dec_blocks == 0).
+std::vector<NamedTensor> list_decoder_weights(const ModelConfig& cfg);
 
 // splitmix64: the same stream on every platform and library.
 struct SplitMix64 {

@@ -7,6 +7,12 @@
 //              → out [bs, nq, heads·hd]   (mmcv multi_scale_deformable_attn_pytorch)
 //   layernorm  x [..., C], weight [C], bias [C], optional eps [1] (default 1e-5) → out (shape of x)
 //   gemm       a [M, K], b [K, N], optional bias [N] → out [M, N] = a·b + bias
+//   masked_attention  q [heads, Nq, hd], k [heads, Nk, hd], v [heads, Nk, hd], mask u8 [Nq, Nk]
+//              (1 = may attend, 0 = masked), optional tile i64 [2] (query, key tile; default 64, 64)
+//              → out [heads, Nq, hd] = softmax(q·kᵀ/√hd) v with masked weights exactly 0 and
+//              zeros for a row that allows nothing (the tiled kernel, runtime/kernels/ref/
+//              masked_attention.h), and tiles i64 [3]: tile pairs summarised none / all / mixed
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -14,6 +20,7 @@
 
 #include "quant/safetensors.h"
 #include "runtime/kernels/ref/gemm.h"
+#include "runtime/kernels/ref/masked_attention.h"
 #include "runtime/kernels/ref/msda.h"
 #include "runtime/kernels/ref/norm_act.h"
 
@@ -117,11 +124,55 @@ bool run_gemm(Op& op) {
   return true;
 }
 
+bool run_masked_attention(Op& op) {
+  std::vector<int64_t> qs, ks, vs, ms, ts;
+  std::vector<uint8_t> q, k, v, mask, tile;
+  if (!op.get("q", DType::kF32, 3, &qs, &q) || !op.get("k", DType::kF32, 3, &ks, &k) ||
+      !op.get("v", DType::kF32, 3, &vs, &v) || !op.get("mask", DType::kU8, 2, &ms, &mask))
+    return false;
+  int64_t tq = 64, tk = 64;
+  if (op.get("tile", DType::kI64, 1, &ts, &tile, true)) {
+    if (ts[0] != 2) return op.fail("tile must be i64 [2]: query tile, key tile");
+    tq = as<int64_t>(tile)[0], tk = as<int64_t>(tile)[1];
+    if (tq < 1 || tk < 1 || tq > (1 << 20) || tk > (1 << 20)) return op.fail("tile sizes must be in [1, 2^20]");
+  } else if (!op.error.empty()) {
+    return false;
+  }
+  const int64_t heads = qs[0], nq = qs[1], hd = qs[2], nk = ks[1];
+  if (heads < 1 || hd < 1) return op.fail("q must be [heads, Nq, hd] with heads, hd >= 1");
+  if (ks[0] != heads || ks[2] != hd) return op.fail("k must be [heads, Nk, hd] matching q");
+  if (vs != ks) return op.fail("v must have the shape of k [heads, Nk, hd]");
+  if (ms[0] != nq || ms[1] != nk) return op.fail("mask must be u8 [Nq, Nk]");
+  if (nq > (1 << 24) || nk > (1 << 24)) return op.fail("Nq and Nk must be below 2^24");
+  for (uint8_t m : mask)
+    if (m > 1) return op.fail("mask values must be 0 (masked) or 1 (may attend)");
+  std::vector<int32_t> qstart(static_cast<size_t>(ref::tiles_for(nq, tq) + 1)), kstart(static_cast<size_t>(ref::tiles_for(nk, tk) + 1));
+  ref::MaskTiles t;
+  t.nq = nq, t.nk = nk;
+  t.n_qt = ref::uniform_tile_starts(nq, tq, qstart.data());
+  t.n_kt = ref::uniform_tile_starts(nk, tk, kstart.data());
+  std::vector<uint8_t> summary(static_cast<size_t>(t.n_qt) * static_cast<size_t>(t.n_kt));
+  int64_t counts[3];
+  ref::summarize_mask_tiles(mask.data(), nk, qstart.data(), t.n_qt, kstart.data(), t.n_kt, summary.data(), counts);
+  t.q_start = qstart.data(), t.k_start = kstart.data(), t.summary = summary.data();
+  t.mask = mask.data(), t.ld_mask = nk;
+  std::vector<float> scratch(ref::masked_attention_scratch_floats(tq, tk, hd));
+  std::vector<float> out(static_cast<size_t>(heads * nq * hd));
+  const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
+  for (int64_t h = 0; h < heads; ++h)
+    ref::masked_attention_tiled_f32(as<float>(q) + h * nq * hd, hd, as<float>(k) + h * nk * hd, hd,
+                                    as<float>(v) + h * nk * hd, hd, hd, scale, t, 0, t.n_qt, scratch.data(),
+                                    out.data() + h * nq * hd, hd);
+  op.out.add("out", DType::kF32, {heads, nq, hd}, out.data(), out.size() * sizeof(float));
+  op.out.add("tiles", DType::kI64, {3}, counts, sizeof counts);
+  return true;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc < 2) {
-    std::fprintf(stderr, "usage: dt-op {msda|layernorm|gemm} --in in.safetensors --out out.safetensors [--precision fp32]\n");
+    std::fprintf(stderr, "usage: dt-op {msda|layernorm|gemm|masked_attention} --in in.safetensors --out out.safetensors [--precision fp32]\n");
     return 2;
   }
   const std::string name = argv[1];
@@ -149,7 +200,8 @@ int main(int argc, char** argv) {
   if (name == "msda") ok = run_msda(op);
   else if (name == "layernorm") ok = run_layernorm(op);
   else if (name == "gemm") ok = run_gemm(op);
-  else { std::fprintf(stderr, "dt-op: unknown op '%s' (msda, layernorm, gemm)\n", name.c_str()); return 2; }
+  else if (name == "masked_attention") ok = run_masked_attention(op);
+  else { std::fprintf(stderr, "dt-op: unknown op '%s' (msda, layernorm, gemm, masked_attention)\n", name.c_str()); return 2; }
   if (!ok) { std::fprintf(stderr, "dt-op %s: %s\n", name.c_str(), op.error.c_str()); return 1; }
   if (!(s = op.out.write(out_path)).ok()) { std::fprintf(stderr, "dt-op: %s\n", s.message); return 1; }
   return 0;

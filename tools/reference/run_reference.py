@@ -2,13 +2,17 @@
 """Run the PyTorch reference tokenizer and write every stage output (docs/model.md, "Stage outputs").
 
     /usr/bin/python3 tools/reference/run_reference.py --weights W.safetensors --rig RIG.json \
-        --inputs IN.safetensors --out OUT.safetensors [--threads N] [--with-geometry]
+        --inputs IN.safetensors --out OUT.safetensors [--threads N] [--with-geometry] [--mode full]
 
 IN holds `images` float32 [n_cams, 3, img_h, img_w] (already normalised). The config is the
 weights file's __metadata__["config"]. OUT holds float32 tensors: image_features.{0,1,2},
 fpn.{0..3}, bev.layer{i}.sa / .ca / bev.layer{i}, scene_tokens (channels-last), and with
 --with-geometry also geometry.lidar2img [n_cams,4,4], geometry.ref_cam [n_cams,bev_h,bev_w,Z,2],
 geometry.visible_any and geometry.count (0/1 and counts as float32) for debugging §3.
+With --mode full (docs/model.md §6, §7; tools/reference/decoder_ref.py) OUT also holds the
+decoder's and heads' outputs: decoder.token_vis (0/1), decoder.rays, decoder.view_init,
+decoder.cls, decoder.scene_tokens, decoder.view_tokens, heads.occupancy, heads.rgb,
+heads.depth, heads.depth_affine, heads.semantics.
 Exits 1 with a message on bad input.
 """
 import argparse
@@ -20,6 +24,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import decoder_ref as dec  # noqa: E402
 import drivetok_ref as ref  # noqa: E402
 import safetensors_io  # noqa: E402
 
@@ -37,6 +42,8 @@ def main(argv=None):
     ap.add_argument("--out", required=True, help="output safetensors of stage tensors")
     ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
     ap.add_argument("--with-geometry", action="store_true", help="also write geometry.* tensors")
+    ap.add_argument("--mode", choices=("tokenize", "full"), default="tokenize",
+                    help="full: also run the decoder and heads (docs/model.md §6, §7)")
     args = ap.parse_args(argv)
     if args.threads is not None:
         if args.threads < 1:
@@ -53,6 +60,13 @@ def main(argv=None):
     except ValueError as e:
         fail(f"{args.weights}: {e}")
     needed = ref.weight_shapes(cfg)  # extra tensors in the file are ignored
+    if args.mode == "full":
+        try:
+            dec.validate_decoder_config(cfg)
+            dec.check_decoder_weights(wts, cfg)
+        except ValueError as e:
+            fail(f"{args.weights}: full mode: {e}")
+        needed = {**needed, **dec.decoder_weight_shapes(cfg)}
     for name in needed:
         if wts[name].dtype.kind != "f":
             fail(f"{args.weights}: weight {name} has non-float dtype {wts[name].dtype}")
@@ -84,6 +98,10 @@ def main(argv=None):
 
     geom = ref.compute_geometry(cfg, cams)
     out = ref.forward(W, cfg, geom, torch.from_numpy(images))
+    if args.mode == "full":
+        vgeom = dec.compute_view_geometry(cfg, cams)
+        out.update(dec.decoder_forward(W, cfg, vgeom, out["scene_tokens"]))
+        out["decoder.token_vis"] = torch.from_numpy(vgeom["token_vis"].reshape(-1, 32, 32).astype(np.float32))
     tensors = {k: v.numpy().astype(np.float32) for k, v in out.items()}
     if args.with_geometry:
         bh, bw = cfg["bev_h"], cfg["bev_w"]

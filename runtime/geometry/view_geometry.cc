@@ -1,0 +1,69 @@
+#include "runtime/geometry/view_geometry.h"
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "runtime/geometry/geometry.h"
+
+namespace dtrt {
+
+double vis_slice_z(const ModelConfig& c, uint32_t k) {
+  const double z0 = static_cast<double>(c.pc_range[2]), z1 = static_cast<double>(c.pc_range[5]);
+  return z0 + (k + 0.5) / kVisSlices * (z1 - z0);
+}
+
+void compute_plucker_rays(const ModelConfig& c, const Rig& rig, float* rays) {
+  const uint32_t hp = cfg_hp(c), wp = cfg_wp(c);
+  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+    const RigCamera& rc = rig.cams[cam];
+    // K' (resized to the model input, docs/model.md §3) and the cam→ego rotation.
+    Eigen::Matrix3d K = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(rc.K);
+    K.row(0) *= static_cast<double>(c.img_w) / rc.width;
+    K.row(1) *= static_cast<double>(c.img_h) / rc.height;
+    const Eigen::Matrix3d Kinv = K.inverse();
+    const Eigen::Matrix3d R =
+        Eigen::Quaterniond(rc.rotation[0], rc.rotation[1], rc.rotation[2], rc.rotation[3]).normalized().toRotationMatrix();
+    const Eigen::Vector3d o(rc.translation[0], rc.translation[1], rc.translation[2]);
+    for (uint32_t py = 0; py < hp; ++py)
+      for (uint32_t px = 0; px < wp; ++px) {
+        const Eigen::Vector3d pix(16.0 * px + 8.0, 16.0 * py + 8.0, 1.0);
+        const Eigen::Vector3d d = (R * (Kinv * pix)).normalized();
+        const Eigen::Vector3d m = o.cross(d);
+        float* r = rays + (static_cast<size_t>(cam) * hp * wp + py * wp + px) * 6;
+        for (int i = 0; i < 3; ++i) {
+          r[i] = static_cast<float>(d(i));
+          r[3 + i] = static_cast<float>(m(i));
+        }
+      }
+  }
+}
+
+void compute_token_visibility(const ModelConfig& c, const Rig& rig, uint8_t* vis) {
+  constexpr double kEps = 1e-5;
+  const uint32_t p = c.tok_patch;
+  double z[kVisSlices];
+  for (uint32_t k = 0; k < kVisSlices; ++k) z[k] = vis_slice_z(c, k);
+  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+    double l2i[16];
+    camera_lidar2img(rig.cams[cam], c.img_w, c.img_h, l2i);
+    const Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> M(l2i);
+    for (uint32_t i = 0; i < kTokGrid; ++i)
+      for (uint32_t j = 0; j < kTokGrid; ++j) {
+        bool any = false;
+        for (uint32_t h = p * i; h < p * i + p && !any; ++h)
+          for (uint32_t w = p * j; w < p * j + p && !any; ++w) {
+            double x, y;
+            bev_cell_centre(c, h, w, &x, &y);
+            for (uint32_t k = 0; k < kVisSlices && !any; ++k) {
+              const Eigen::Vector4d q = M * Eigen::Vector4d(x, y, z[k], 1.0);
+              const double depth = q(2), dz = depth > kEps ? depth : kEps;
+              const double u = q(0) / dz / c.img_w, v = q(1) / dz / c.img_h;
+              any = depth > kEps && u > 0.0 && u < 1.0 && v > 0.0 && v < 1.0;
+            }
+          }
+        vis[static_cast<size_t>(cam) * kTokGrid * kTokGrid + i * kTokGrid + j] = any ? 1 : 0;
+      }
+  }
+}
+
+}  // namespace dtrt

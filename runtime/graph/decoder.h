@@ -1,0 +1,122 @@
+// The spatial-aware multi-view decoder and its task heads, fp32 (docs/model.md §6, §7;
+// docs/decoder.md): 32×32 scene tokens in; refined scene tokens B′, view tokens V′,
+// occupancy logits and per-view RGB / depth / semantics out. Like the tokenizer, a fixed
+// list of coarse nodes whose buffers the static planner places in the caller's memory.
+//
+//   static Decoder dec;
+//   dec.plan(cfg, opts);                                   // sizes, no memory needed
+//   dec.init(model, rig, arena, dec.required_arena_bytes(), opts);
+//   fill dec.scene_input() [32][32][c_tok];  dec.run();  read dec.output(Decoder::kOutOccupancy) …
+//
+// Everything that depends only on the rig and the weights is computed at init into the
+// persistent region: the Plücker rays, the token visibility mask, the view tokens (they
+// do not depend on the frame), the attention tile schedule (runtime/graph/decoder_tiles.h)
+// and the packed refinement convs. The Pipeline (runtime/graph/pipeline.h) runs it after
+// the tokenizer in `full` mode and lets its planned buffers reuse the tokenizer's.
+// Nothing here allocates, throws or opens files.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "runtime/core/arena.h"
+#include "runtime/core/config.h"
+#include "runtime/core/model_file.h"
+#include "runtime/core/tensor.h"
+#include "runtime/geometry/rig.h"
+#include "runtime/graph/decoder_tiles.h"
+#include "runtime/graph/decoder_weights.h"
+#include "runtime/graph/graph_memory.h"
+
+namespace dtrt {
+
+struct DecoderOptions {
+  int32_t attn_tile = 64;  // tokens per attention tile (queries and keys), 1 … 1024
+};
+
+class Decoder {
+ public:
+  static constexpr int kMaxNodes = kMaxDecBlocks + 8;
+  enum Output : int {
+    kOutCls, kOutScene, kOutView, kOutOccupancy, kOutRgb, kOutDepth, kOutDepthAffine, kOutSemantics, kNumOutputs
+  };
+  static const char* output_name(int o);  // "decoder.scene_tokens", "heads.occupancy", …
+
+  // Builds the graph and the memory plan for a config (its decoder fields); no memory needed.
+  Status plan(const ModelConfig& cfg, const DecoderOptions& opts);
+  size_t planned_bytes() const { return mem_.planned_bytes(); }
+  size_t lower_bound() const { return mem_.lower_bound(); }
+  size_t persistent_bytes() const { return persistent_bytes_; }
+  // A standalone decoder's arena: planned and persistent regions with their guards.
+  size_t required_arena_bytes() const { return Arena::bytes_needed(planned_bytes(), persistent_bytes()); }
+
+  // Standalone: planned buffers and persistent data in `arena`.
+  Status init(const ModelFile& model, const Rig& rig, uint8_t* arena, size_t arena_bytes, const DecoderOptions& opts);
+  // Shared: the planned buffers go to `planned` (≥ planned_bytes(); e.g. another graph's
+  // planned region, which the decoder reuses after that graph's frame), the persistent data
+  // to `arena` (≥ Arena::bytes_needed(0, persistent_bytes())).
+  Status init_shared(const ModelFile& model, const Rig& rig, uint8_t* planned, size_t planned_bytes, uint8_t* arena,
+                     size_t arena_bytes, const DecoderOptions& opts);
+
+  TensorView scene_input() const;  // [32, 32, c_tok]; write before every run() (persistent: survives other graphs)
+  Status run();
+  TensorView output(int o) const;  // valid after run() until the next run() (or another graph's frame when shared)
+
+  // Named f32 tensors for the golden test: the outputs, then decoder.view_init and decoder.rays.
+  int stage_count() const { return kNumOutputs + 2; }
+  const char* stage_name(int i) const;
+  TensorView stage(int i) const;
+
+  // Rig-derived data (persistent, valid after init).
+  const uint8_t* token_visibility() const { return vis_; }  // [n_cams][1024]
+  const float* rays() const { return rays_; }               // [n_cams][Np][6]
+  const DecoderTiles& tiles() const { return tiles_; }
+
+  int buffer_count() const { return mem_.count(); }
+  const char* buffer_name(int i) const { return mem_.name(i); }
+  const PlanBuffer& buffer_plan(int i) const { return mem_.plan_of(i); }
+  int node_count() const { return n_nodes_; }
+
+ private:
+  enum class Op : uint8_t { kEmbed, kBlock, kFinalNorm, kOccHead, kViewHead };
+  struct Node {
+    Op op;
+    int16_t in, scratch, index;
+    int16_t out[3];
+  };
+
+  int add_node(Op op, int in, int out0, size_t scratch_floats, int index);
+  Status build_graph();
+  size_t persistent_layout(size_t* offsets) const;
+  Status init_common(const ModelFile& model, const Rig& rig, uint8_t* persistent);
+
+  float* f(int buffer) const { return mem_.f32(buffer); }
+  void exec_embed(const Node& n);
+  void exec_block(const Node& n);
+  void exec_final_norm(const Node& n);
+  void exec_occ_head(const Node& n);
+  void exec_view_head(const Node& n);
+
+  ModelConfig cfg_{};
+  DecoderOptions opts_{};
+  bool planned_ = false, ready_ = false;
+  size_t persistent_bytes_ = 0;
+  int32_t seq_ = 0, np_ = 0, nv_ = 0;  // T, patches per camera, view tokens
+
+  GraphMemory mem_;
+  Node nodes_[kMaxNodes];
+  int n_nodes_ = 0;
+  int outputs_[kNumOutputs] = {};
+  int in_scene_ = -1, in_view_ = -1;  // external: scene input and view_init (persistent)
+
+  DecoderWeights w_{};
+  Arena arena_;  // the persistent region (and the planned one when standalone)
+  float* scene_in_ = nullptr;    // [1024][c_tok] scene tokens of the frame
+  float* rays_ = nullptr;        // [n_cams][Np][6]
+  uint8_t* vis_ = nullptr;       // [n_cams][1024] token visibility M
+  float* view_init_ = nullptr;   // [Nv][D] view tokens before block 0
+  float* refine_packed_[3] = {};  // rgb, depth, sem 3×3 convs packed [Ch][3][3][Ch]
+  uint8_t* tiles_mem_ = nullptr;
+  DecoderTiles tiles_{};
+};
+
+}  // namespace dtrt
