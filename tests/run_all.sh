@@ -28,6 +28,10 @@ no_san() {  # no_san NAME COMMAND...
   if [ -n "${SAN:-}" ]; then skip "$1" "(heap hooks cannot coexist with SAN=$SAN)"; else check "$@"; fi
 }
 
+plain_only() {  # plain_only NAME COMMAND...: build checks that the plain run already makes
+  if [ -n "${SAN:-}" ]; then skip "$1" "(a plain-build check; the run without SAN makes it)"; else check "$@"; fi
+}
+
 work=$(mktemp -d); trap 'rm -rf "$log" "$work"' EXIT
 "$build/bin/dt-init" --preset tiny --seed 11 --weights "$work/w.safetensors" &&
   "$build/bin/dt-quant" --precision fp32 "$work/w.safetensors" -o "$work/tiny.dtm" > /dev/null ||
@@ -43,7 +47,7 @@ check "runtime symbols (nm -u)"       tests/lib/check_runtime_symbols.sh "$build
 check "runtime symbols check can fail" tests/lib/check_runtime_symbols.sh --selftest
 check "bad inputs give clear errors"  "$py" tests/bad_inputs/test_bad_inputs.py "$build"
 no_san "soak: 100 frames, RSS, heap, bits" "$build/bin/dt-soak" "$work/tiny.dtm" firmware/rigs/nuscenes6.json 100
-no_san "warning-clean with clang -Werror" make --no-print-directory -s CXX=clang++ BUILD="$build/clang" \
+plain_only "warning-clean with clang -Werror" make --no-print-directory -s CXX=clang++ BUILD="$build/clang" \
   EXTRA_WARN=-Werror "$build/clang/lib/libdtrt.a" "$build/clang/lib/libdthost.a"
 
 echo
