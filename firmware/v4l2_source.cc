@@ -349,7 +349,8 @@ FrameWait V4l2Source::next_frame(uint64_t deadline_ns, CameraFrame* frame, Statu
     return FrameWait::kError;
   }
   bool poll_error = false;
-  for (int tries = 0; tries < kMaxRetries; ++tries) {
+  int eintr_in_a_row = 0, bad_in_call = 0;
+  for (;;) {  // bounded by the deadline, and by kMaxRetries EINTRs of DQBUF in a row
     v4l2_buffer b;
     v4l2_plane planes[VIDEO_MAX_PLANES];
     std::memset(&b, 0, sizeof b);
@@ -374,6 +375,7 @@ FrameWait V4l2Source::next_frame(uint64_t deadline_ns, CameraFrame* frame, Statu
       if (b.flags & V4L2_BUF_FLAG_ERROR) {  // the driver says the data are bad
         ++stats.errors;
         queue(b.index);
+        if (++bad_in_call > 2 * kMaxBuffers) return FrameWait::kTimeout;  // a driver that only fails
         continue;
       }
       const Buffer& buf = buffers_[b.index];
@@ -391,6 +393,7 @@ FrameWait V4l2Source::next_frame(uint64_t deadline_ns, CameraFrame* frame, Statu
       if (short_frame) {
         ++stats.short_frames;
         queue(b.index);
+        if (++bad_in_call > 2 * kMaxBuffers) return FrameWait::kTimeout;
         continue;
       }
       const uint8_t* base0 = static_cast<const uint8_t*>(buf.map[0]) + offset[0];
@@ -421,8 +424,12 @@ FrameWait V4l2Source::next_frame(uint64_t deadline_ns, CameraFrame* frame, Statu
     const int e = errno;
     if (e == EINTR) {
       ++stats.interrupted;
-      continue;
+      if (++eintr_in_a_row < kMaxRetries) continue;
+      ++stats.errors;
+      if (error) *error = make_status(StatusCode::kIoError, "v4l2 %s: VIDIOC_DQBUF interrupted %d times in a row", opts_.path, kMaxRetries);
+      return FrameWait::kError;
     }
+    eintr_in_a_row = 0;
     if (e != EAGAIN) {
       ++stats.errors;
       if (error) *error = make_status(StatusCode::kIoError, "v4l2 %s: VIDIOC_DQBUF: %s", opts_.path, std::strerror(e));
@@ -445,9 +452,6 @@ FrameWait V4l2Source::next_frame(uint64_t deadline_ns, CameraFrame* frame, Statu
     if (r < 0 && errno == EINTR) ++stats.interrupted;
     if (r > 0 && (p.revents & (POLLERR | POLLNVAL)) && !(p.revents & POLLIN)) poll_error = true;
   }
-  ++stats.errors;
-  if (error) *error = make_status(StatusCode::kIoError, "v4l2 %s: interrupted %d times in a row", opts_.path, kMaxRetries);
-  return FrameWait::kError;
 }
 
 void V4l2Source::release(const CameraFrame& frame) {
