@@ -98,6 +98,12 @@ $(call bin_name,$(1)): $(call obj,$(1)) $(LIB_HOST) $(LIB_RT)
 endef
 $(foreach m,$(MAINS) $(TESTMAINS),$(eval $(call program_rule,$(m))))
 
+# The micro benchmarks link Google Benchmark (libbenchmark-dev) on the host; a cross build
+# compiles them to a stub (tools/dt_bench_micro_main.cc).
+ifeq ($(CROSS),)
+$(BUILD)/bin/dt-bench-micro: LDLIBS += -lbenchmark
+endif
+
 # libcamera (Debian's 0.0.3) for firmware/libcamera_source.cc only, on host builds where
 # pkg-config finds it (elsewhere the file builds a stub that says so); the programs that
 # link the camera factory (firmware/camera_factory.cc) get its libraries.

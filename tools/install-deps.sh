@@ -3,7 +3,7 @@
 # when something is missing (so `make test` and `make demo` do their own set-up).
 set -euo pipefail
 pkgs=(g++ clang make binutils libeigen3-dev libgtest-dev googletest python3-torch python3-numpy
-      libopenblas0-pthread libclang-rt-14-dev crossbuild-essential-arm64 qemu-user file)
+      libopenblas0-pthread libbenchmark-dev libclang-rt-14-dev crossbuild-essential-arm64 qemu-user file)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")

@@ -88,6 +88,25 @@ void Tokenizer::linear_rows(const LinearW& l, const float* x, int64_t M, int64_t
 
 const char* Tokenizer::kernel_name() const { return ks_ ? ks_->name : "none"; }
 
+const char* Tokenizer::node_kind(int i) const {
+  switch (nodes_[i].op) {
+    case Op::kPatchEmbed: return "patch_embed";
+    case Op::kVitBlock: return "vit_block";
+    case Op::kUpsample2x: return "upsample";
+    case Op::kMaxPool: return "maxpool";
+    case Op::kConv: return "conv";
+    case Op::kUpsampleAdd: return "upsample_add";
+    case Op::kValueInput: return "value_input";
+    case Op::kValueProj: return "value_proj";
+    case Op::kSelfAttn: return "self_attn";
+    case Op::kCrossAttn: return "cross_attn";
+    case Op::kFfn: return "ffn";
+    case Op::kPatchify: return "patchify";
+    case Op::kQueryInit: return "query_init";
+  }
+  return "?";
+}
+
 // ---------------------------------------------------------------------------------------
 // Graph construction and planning
 
@@ -377,7 +396,11 @@ TensorView Tokenizer::stage(int i) const { return mem_.view(stages_[i].buffer); 
 Status Tokenizer::run(uint32_t camera_valid) {
   if (!ready_) return make_status(StatusCode::kInvalidArgument, "run() before a successful init()");
   camera_valid_ = camera_valid;
-  for (int s = 0; s < n_nodes_; ++s) exec(nodes_[s]);
+  for (int s = 0; s < n_nodes_; ++s) {
+    if (opts_.node_hook) opts_.node_hook(opts_.node_hook_ctx, s, false);
+    exec(nodes_[s]);
+    if (opts_.node_hook) opts_.node_hook(opts_.node_hook_ctx, s, true);
+  }
   if (!arena_.canaries_intact())
     return make_status(StatusCode::kInternal, "arena guard bytes overwritten: a kernel wrote outside its region");
   return Status::Ok();

@@ -47,6 +47,10 @@ struct TokenizerOptions {
   // be called from several workers at once. Null in production.
   void (*observer)(void* ctx, const char* weight, const float* x, int64_t rows, int64_t cols, int64_t ld) = nullptr;
   void* observer_ctx = nullptr;
+  // Called before (end = false) and after (end = true) every graph node: the host times
+  // stages with it (dt-bench). Null in production.
+  void (*node_hook)(void* ctx, int node, bool end) = nullptr;
+  void* node_hook_ctx = nullptr;
 };
 
 struct PlanSummary {
@@ -90,6 +94,11 @@ class Tokenizer {
   const ModelConfig& config() const { return cfg_; }
   const Arena& arena() const { return arena_; }  // after init: the planned region, the guards
   const char* kernel_name() const;  // the kernel set init chose (e.g. "x86-avx512")
+  int node_count() const { return n_nodes_; }
+  // The node's kind ("patch_embed", "vit_block", "conv", "self_attn", …) and its index
+  // (block, layer or conv number).
+  const char* node_kind(int i) const;
+  int node_index(int i) const { return nodes_[i].index; }
   const TokenizerWeights& weights() const { return w_; }
 
  private:

@@ -24,9 +24,9 @@ namespace {
 // with the arena guard canaries (commit eed5e84).
 // A preset that grows by more than 2% fails (a memory regression on the ECU); one that
 // shrinks by more than 10% fails too, so that the pin gets updated and keeps guarding.
-constexpr size_t kPinnedArenaTiny = 5214079;
-constexpr size_t kPinnedArenaEcu = 125935999;
-constexpr size_t kPinnedArenaPaper = 134466687;
+constexpr size_t kPinnedArenaTiny = 5754559;  // issue 4: + int8 tables, pack scratch, planned bev.query0; − packed FPN weights
+constexpr size_t kPinnedArenaEcu = 118358719;
+constexpr size_t kPinnedArenaPaper = 127489151;
 
 // 64-aligned storage; base(m) has misalignment m.
 struct ArenaBytes {

@@ -1,0 +1,226 @@
+// Quantisation formats and tools (runtime/kernels/quant_types.h, quant/quantize.h): the
+// scalar conversions, the int8 weight rule, calibration scale choices, the precision plan
+// and its overrides, and model files: an int8 / bf16 tiny model binds and runs, its scene
+// tokens stay close to fp32, and a bad quant record is a clear error.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <vector>
+
+#include "firmware/rig_file.h"
+#include "firmware/synthetic_scene.h"
+#include "quant/quantize.h"
+#include "quant/seeded_init.h"
+#include "runtime/kernels/ref/gemm.h"
+#include "tools/common/host_runtime.h"
+
+namespace dtrt {
+namespace {
+
+TEST(QuantFormats, Bf16RoundsToNearestEven) {
+  EXPECT_EQ(f32_to_bf16(1.0f), 0x3f80);
+  float f;
+  uint32_t u = 0x3f808000;  // exactly halfway between 0x3f80 and 0x3f81: to even
+  std::memcpy(&f, &u, 4);
+  EXPECT_EQ(f32_to_bf16(f), 0x3f80);
+  u = 0x3f818000;  // halfway, odd below: up
+  std::memcpy(&f, &u, 4);
+  EXPECT_EQ(f32_to_bf16(f), 0x3f82);
+  u = 0x3f808001;
+  std::memcpy(&f, &u, 4);
+  EXPECT_EQ(f32_to_bf16(f), 0x3f81);
+  EXPECT_EQ(bf16_to_f32(0xc0a0), -5.0f);
+  EXPECT_TRUE(std::isnan(bf16_to_f32(f32_to_bf16(NAN))));
+}
+
+TEST(QuantFormats, S8RoundHalfEvenAndClamp) {
+  EXPECT_EQ(quantize_s8(2.5f, 1.0f), 2);
+  EXPECT_EQ(quantize_s8(3.5f, 1.0f), 4);
+  EXPECT_EQ(quantize_s8(-2.5f, 1.0f), -2);
+  EXPECT_EQ(quantize_s8(1e9f, 1.0f), 127);
+  EXPECT_EQ(quantize_s8(-INFINITY, 1.0f), -127);
+  EXPECT_EQ(quantize_s8(NAN, 1.0f), 0);
+  EXPECT_EQ(sizeof(QuantRecord), 128u);
+  ASSERT_NE(weight_format(DType::kI8), nullptr);
+  EXPECT_EQ(weight_format(DType::kI8)->k_group, 4u);
+  EXPECT_EQ(weight_format(DType::kI32), nullptr);
+}
+
+TEST(QuantFormats, WeightPerChannelErrorBound) {
+  SplitMix64 r{1};
+  const int64_t N = 5, K = 77;
+  std::vector<float> w(N * K);
+  for (float& x : w) x = r.uniform(-2, 2);
+  w[3] = 0;
+  for (int64_t k = 0; k < K; ++k) w[4 * K + k] = 0;  // an all-zero row gets scale 1
+  std::vector<int8_t> q(N * K);
+  std::vector<float> s(N);
+  ref::quantize_weight_s8(w.data(), N, K, q.data(), s.data());
+  EXPECT_EQ(s[4], 1.0f);
+  for (int64_t n = 0; n < N; ++n) {
+    float mx = 0;
+    for (int64_t k = 0; k < K; ++k) mx = std::max(mx, std::fabs(w[n * K + k]));
+    for (int64_t k = 0; k < K; ++k) {
+      ASSERT_LE(std::abs(static_cast<int>(q[n * K + k])), 127);
+      ASSERT_LE(std::fabs(q[n * K + k] * s[n] - w[n * K + k]), 0.5f * s[n] * 1.0001f);
+    }
+    int64_t arg = 0;
+    for (int64_t k = 0; k < K; ++k)
+      if (std::fabs(w[n * K + k]) > std::fabs(w[n * K + arg])) arg = k;
+    if (mx > 0) {
+      EXPECT_EQ(std::abs(static_cast<int>(q[n * K + arg])), 127);
+    }
+  }
+}
+
+TEST(QuantCalib, ScaleMethods) {
+  LayerStats s;
+  s.absmax = 10.0;
+  s.count = 1000;
+  s.hist_max = 10.0;
+  s.hist.assign(kHistBins, 0);
+  s.hist[100] = 9990;          // the bulk near 0.5
+  s.hist[kHistBins - 1] = 10;  // a few outliers at 10
+  EXPECT_FLOAT_EQ(choose_in_scale(s, CalibMethod::kMinMax, 99.99), 10.0f / 127.0f);
+  const float p = choose_in_scale(s, CalibMethod::kPercentile, 99.0);
+  EXPECT_NEAR(p * 127.0f, 101 * 10.0 / kHistBins, 1e-4);
+  const float m = choose_in_scale(s, CalibMethod::kMse, 99.99);
+  EXPECT_LT(m, 10.0f / 127.0f);  // clips the outliers
+  EXPECT_GT(m * 127.0f, 0.5f);   // keeps the bulk
+}
+
+TEST(QuantPlan, DefaultsAndOverrides) {
+  ModelConfig cfg;
+  ASSERT_TRUE(preset_config("tiny", &cfg));
+  auto plan = precision_plan(cfg, DType::kI8, {});
+  const std::string so = "encoder.layers.0.attentions.1.deformable_attention.sampling_offsets.weight";
+  const std::string aw = "encoder.layers.0.attentions.0.attention_weights.weight";
+  EXPECT_EQ(plan.at(so), DType::kBF16);
+  EXPECT_EQ(plan.at(aw), DType::kBF16);
+  EXPECT_EQ(plan.at("img_backbone.blocks.0.attn.qkv.weight"), DType::kI8);
+  EXPECT_EQ(plan.at("bev_embedding.weight"), DType::kBF16);
+  EXPECT_EQ(plan.count("img_backbone.blocks.0.norm1.weight"), 0u);  // not a Linear
+  PrecisionOverride o1, o2, o3;
+  ASSERT_TRUE(parse_override("*.sampling_offsets=int8", &o1).ok());
+  ASSERT_TRUE(parse_override("img_backbone.blocks.0.*=fp32", &o2).ok());
+  ASSERT_TRUE(parse_override("bev_embedding=int8", &o3).ok());  // not allowed for the table
+  plan = precision_plan(cfg, DType::kI8, {o1, o2, o3});
+  EXPECT_EQ(plan.at(so), DType::kI8);
+  EXPECT_EQ(plan.at("img_backbone.blocks.0.mlp.fc1.weight"), DType::kF32);
+  EXPECT_EQ(plan.at("img_backbone.blocks.1.mlp.fc1.weight"), DType::kI8);
+  EXPECT_EQ(plan.at("bev_embedding.weight"), DType::kBF16);
+  PrecisionOverride bad;
+  EXPECT_FALSE(parse_override("x=int4", &bad).ok());
+  EXPECT_FALSE(parse_override("=int8", &bad).ok());
+}
+
+// tiny, seeded: quantise, write, parse, run; compare with fp32.
+struct TinyModel {
+  ModelConfig cfg;
+  std::vector<ModelTensor> f32;
+  Rig rig;
+  std::vector<float> frame;
+  TinyModel() {
+    preset_config("tiny", &cfg);
+    load_rig_file("firmware/rigs/nuscenes6.json", &rig);
+    for (const NamedTensor& t : make_seeded_weights(cfg, 4)) {
+      ModelTensor m;
+      m.name = t.name;
+      for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
+      m.data.resize(t.data.size() * 4);
+      std::memcpy(m.data.data(), t.data.data(), m.data.size());
+      f32.push_back(std::move(m));
+    }
+    frame.resize(static_cast<size_t>(cfg.n_cams) * 3 * cfg.img_h * cfg.img_w);
+    render_synthetic_frames(rig, cfg.img_h, cfg.img_w, 21, frame.data());
+  }
+};
+
+struct Loaded {
+  AlignedBytes al;
+  ModelFile mf;
+  Status load(const ModelConfig& cfg, const std::vector<ModelTensor>& t) {
+    std::vector<uint8_t> bytes;
+    DTRT_RETURN_IF_ERROR(serialize_model(cfg, t, &bytes));
+    al.storage.assign(bytes.size() + 64, 0);
+    al.data = al.storage.data() + (64 - reinterpret_cast<uintptr_t>(al.storage.data()) % 64) % 64;
+    std::memcpy(al.data, bytes.data(), bytes.size());
+    return parse_model_file(al.data, bytes.size(), &mf);
+  }
+};
+
+std::vector<float> run(const ModelFile& mf, const TinyModel& t, Status* st) {
+  HostTokenizer ht;
+  *st = make_tokenizer(mf, t.rig, TokenizerOptions(), &ht);
+  if (!st->ok()) return {};
+  std::memcpy(ht.tok->input().data, t.frame.data(), ht.tok->input().nbytes());
+  *st = ht.tok->run();
+  const TensorView v = ht.tok->scene_tokens();
+  return std::vector<float>(v.f32(), v.f32() + v.numel());
+}
+
+double cosine(const std::vector<float>& a, const std::vector<float>& b) {
+  double ab = 0, aa = 0, bb = 0;
+  for (size_t i = 0; i < a.size(); ++i) ab += double(a[i]) * b[i], aa += double(a[i]) * a[i], bb += double(b[i]) * b[i];
+  return ab / std::sqrt(aa * bb);
+}
+
+TEST(QuantModel, Int8AndBf16RunCloseToFp32) {
+  TinyModel t;
+  Loaded f;
+  ASSERT_TRUE(f.load(t.cfg, t.f32).ok());
+  Status st;
+  const std::vector<float> ref = run(f.mf, t, &st);
+  ASSERT_TRUE(st.ok()) << st.message;
+  std::vector<std::vector<float>> frames = {t.frame};
+  std::map<std::string, LayerStats> stats;
+  ASSERT_TRUE(calibrate(f.mf, t.rig, frames, nullptr, &stats).ok());
+  for (DType d : {DType::kBF16, DType::kI8}) {
+    std::vector<ModelTensor> q;
+    QuantSummary sum;
+    ASSERT_TRUE(quantize_tensors(t.f32, precision_plan(t.cfg, d, {}), stats, CalibMethod::kMse, 99.99, 1, &q, &sum).ok());
+    EXPECT_EQ(sum.n_int8 > 0, d == DType::kI8);
+    Loaded l;
+    ASSERT_TRUE(l.load(t.cfg, q).ok());
+    const std::vector<float> out = run(l.mf, t, &st);
+    ASSERT_TRUE(st.ok()) << st.message;
+    const double c = cosine(ref, out);
+    EXPECT_GT(c, d == DType::kBF16 ? 0.9999 : 0.999) << precision_name(d);
+    EXPECT_LT(c, 1.0 - 1e-9) << "quantisation should change something";
+  }
+}
+
+TEST(QuantModel, BadRecordsAreClearErrors) {
+  TinyModel t;
+  std::map<std::string, LayerStats> stats;
+  for (const auto& kv : precision_plan(t.cfg, DType::kI8, {})) stats[kv.first].absmax = 3, stats[kv.first].count = 1;
+  std::vector<ModelTensor> q;
+  QuantSummary sum;
+  ASSERT_TRUE(quantize_tensors(t.f32, precision_plan(t.cfg, DType::kI8, {}), stats, CalibMethod::kMinMax, 99, 1, &q, &sum).ok());
+  // Drop the records: every int8 layer lacks its input scale.
+  std::vector<ModelTensor> no_rec;
+  for (const ModelTensor& m : q)
+    if (m.name != kQuantRecordsTensor) no_rec.push_back(m);
+  Loaded l;
+  ASSERT_TRUE(l.load(t.cfg, no_rec).ok());
+  TokenizerWeights* w = new TokenizerWeights;
+  Status st = bind_from_model(l.mf, w);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(std::strstr(st.message, "no input scale"), nullptr) << st.message;
+  // A negative weight scale.
+  for (ModelTensor& m : q)
+    if (!m.scales.empty()) {
+      m.scales[0] = -1.0f;
+      break;
+    }
+  Loaded l2;
+  ASSERT_TRUE(l2.load(t.cfg, q).ok());
+  st = bind_from_model(l2.mf, w);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(std::strstr(st.message, "scale"), nullptr) << st.message;
+  delete w;
+}
+
+}  // namespace
+}  // namespace dtrt

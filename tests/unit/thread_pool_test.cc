@@ -1,0 +1,101 @@
+// The host thread pool (tools/common/thread_pool.h) and the tokenizer on it: every task
+// runs exactly once, worker ids stay in range and are never used by two tasks at once,
+// and a pooled tokenizer gives bit-identical scene tokens to a single-threaded one (tasks
+// own disjoint rows), in fp32, bf16 and int8.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstring>
+#include <vector>
+
+#include "firmware/rig_file.h"
+#include "firmware/synthetic_scene.h"
+#include "quant/convert.h"
+#include "quant/quantize.h"
+#include "quant/seeded_init.h"
+#include "tools/common/host_runtime.h"
+#include "tools/common/thread_pool.h"
+
+namespace dtrt {
+namespace {
+
+struct Count {
+  std::vector<std::atomic<int>> hits;
+  std::atomic<int> in_use[kMaxWorkers];
+  std::atomic<int> bad{0};
+  explicit Count(int n) : hits(n) {
+    for (auto& h : hits) h = 0;
+    for (auto& u : in_use) u = 0;
+  }
+};
+
+TEST(ThreadPool, EveryTaskOnceWorkersExclusive) {
+  for (int threads : {1, 2, 3, 5}) {
+    ThreadPool pool(threads);
+    for (int n : {0, 1, 7, 100, 1000}) {
+      Count c(n);
+      pool.run(n, [](void* arg, int t, int w) {
+        Count* k = static_cast<Count*>(arg);
+        if (w < 0 || w >= kMaxWorkers || k->in_use[w].fetch_add(1) != 0) ++k->bad;
+        ++k->hits[t];
+        for (volatile int spin = 0; spin < 200; ++spin) {
+        }
+        k->in_use[w].fetch_sub(1);
+      }, &c);
+      for (int t = 0; t < n; ++t) ASSERT_EQ(c.hits[t].load(), 1) << threads << " threads, task " << t;
+      ASSERT_EQ(c.bad.load(), 0);
+    }
+  }
+}
+
+std::vector<float> tokens(const ModelFile& m, const Rig& rig, const float* frame, const Parallel* par) {
+  TokenizerOptions o;
+  o.parallel = par;
+  HostTokenizer ht;
+  EXPECT_TRUE(make_tokenizer(m, rig, o, &ht).ok());
+  std::memcpy(ht.tok->input().data, frame, ht.tok->input().nbytes());
+  EXPECT_TRUE(ht.tok->run().ok());
+  const TensorView t = ht.tok->scene_tokens();
+  return std::vector<float>(t.f32(), t.f32() + t.numel());
+}
+
+TEST(ThreadPool, PooledTokenizerIsBitIdentical) {
+  ModelConfig cfg;
+  ASSERT_TRUE(preset_config("tiny", &cfg));
+  Rig rig;
+  ASSERT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &rig).ok());
+  std::vector<ModelTensor> f32;
+  for (const NamedTensor& t : make_seeded_weights(cfg, 3)) {
+    ModelTensor m;
+    m.name = t.name;
+    for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
+    m.data.resize(t.data.size() * 4);
+    std::memcpy(m.data.data(), t.data.data(), m.data.size());
+    f32.push_back(std::move(m));
+  }
+  std::vector<float> frame(static_cast<size_t>(cfg.n_cams) * 3 * cfg.img_h * cfg.img_w);
+  ASSERT_TRUE(render_synthetic_frames(rig, cfg.img_h, cfg.img_w, 5, frame.data()).ok());
+  ThreadPool pool(3);
+  for (DType d : {DType::kF32, DType::kBF16, DType::kI8}) {
+    const auto plan = precision_plan(cfg, d, {});
+    std::map<std::string, LayerStats> stats;
+    for (const auto& kv : plan) stats[kv.first].absmax = 4.0, stats[kv.first].count = 1;
+    std::vector<ModelTensor> q;
+    QuantSummary sum;
+    ASSERT_TRUE(quantize_tensors(f32, plan, stats, CalibMethod::kMinMax, 99.9, 1, &q, &sum).ok());
+    std::vector<uint8_t> bytes;
+    ASSERT_TRUE(serialize_model(cfg, q, &bytes).ok());
+    AlignedBytes al;
+    al.storage.assign(bytes.size() + 64, 0);
+    al.data = al.storage.data() + (64 - reinterpret_cast<uintptr_t>(al.storage.data()) % 64) % 64;
+    std::memcpy(al.data, bytes.data(), bytes.size());
+    ModelFile mf;
+    ASSERT_TRUE(parse_model_file(al.data, bytes.size(), &mf).ok());
+    const std::vector<float> a = tokens(mf, rig, frame.data(), nullptr), b = tokens(mf, rig, frame.data(), pool.parallel());
+    ASSERT_EQ(a.size(), b.size());
+    EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * 4)) << precision_name(d);
+  }
+}
+
+}  // namespace
+}  // namespace dtrt

@@ -1,0 +1,146 @@
+// dt-bench-micro: Google Benchmark micro benchmarks of the hot kernels, every kernel set
+// this CPU runs (scalar, x86-avx2, x86-avx512 / arm-neon), at the ecu shapes:
+//   Linear f32 / bf16 / int8 at the ViT fc1 shape (M=256 rows of 4224, K=384, N=1536),
+//   one attention head (704 tokens, hd 64), softmax rows, GELU, LayerNorm, MSDA (64 cells).
+// Counters: items = multiply-adds (or elements), so "items/s" ×2 is GOP/s for the GEMMs.
+//   dt-bench-micro [--benchmark_filter=REGEX] [--benchmark_format=json]
+// Built without Google Benchmark (a cross build), it prints a note and exits 0.
+#if __has_include(<benchmark/benchmark.h>)
+#include <benchmark/benchmark.h>
+
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "quant/seeded_init.h"
+#include "runtime/kernels/dispatch.h"
+#include "runtime/kernels/quant_types.h"
+
+using namespace dtrt;
+
+namespace {
+
+struct Buf {
+  std::vector<uint8_t> s;
+  void* p;
+  explicit Buf(size_t n) : s(n + 64) { p = s.data() + (64 - reinterpret_cast<uintptr_t>(s.data()) % 64) % 64; }
+};
+
+std::vector<float> rnd(size_t n, uint64_t seed) {
+  SplitMix64 r{seed};
+  std::vector<float> v(n);
+  for (float& x : v) x = r.uniform(-1, 1);
+  return v;
+}
+
+constexpr int64_t kM = 256, kK = 384, kN = 1536;
+
+void linear_f32(benchmark::State& st, const kern::KernelSet* ks) {
+  auto x = rnd(kM * kK, 1), w = rnd(kN * kK, 2), b = rnd(kN, 3);
+  std::vector<float> y(kM * kN);
+  Buf pack(kern::linear_pack_bytes(kK));
+  for (auto _ : st) ks->linear_f32(x.data(), kM, kK, kK, w.data(), kK, b.data(), kN, y.data(), kN, kern::Act::kNone, pack.p);
+  st.SetItemsProcessed(st.iterations() * kM * kK * kN);
+}
+void linear_bf16(benchmark::State& st, const kern::KernelSet* ks) {
+  auto x = rnd(kM * kK, 1), wf = rnd(kN * kK, 2), b = rnd(kN, 3);
+  std::vector<uint16_t> w(wf.size());
+  for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
+  std::vector<float> y(kM * kN);
+  Buf pack(kern::linear_pack_bytes(kK));
+  for (auto _ : st) ks->linear_bf16(x.data(), kM, kK, kK, w.data(), b.data(), kN, y.data(), kN, kern::Act::kNone, pack.p);
+  st.SetItemsProcessed(st.iterations() * kM * kK * kN);
+}
+void linear_s8(benchmark::State& st, const kern::KernelSet* ks) {
+  auto x = rnd(kM * kK, 1), wf = rnd(kN * kK, 2), b = rnd(kN, 3);
+  std::vector<int8_t> w(wf.size());
+  std::vector<float> sc(kN), deq(kN);
+  ref::quantize_weight_s8(wf.data(), kN, kK, w.data(), sc.data());
+  for (int64_t n = 0; n < kN; ++n) deq[n] = sc[n] * 0.01f;
+  std::vector<int32_t> wsum(kN);
+  ref::weight_row_sums_s8(w.data(), kN, kK, wsum.data());
+  std::vector<float> y(kM * kN);
+  Buf pack(kern::linear_pack_bytes(kK));
+  for (auto _ : st)
+    ks->linear_s8(x.data(), kM, kK, kK, 0.01f, w.data(), deq.data(), wsum.data(), b.data(), kN, y.data(), kN,
+                  kern::Act::kNone, nullptr, 0, pack.p);
+  st.SetItemsProcessed(st.iterations() * kM * kK * kN);
+}
+void attention(benchmark::State& st, const kern::KernelSet* ks) {
+  const int64_t n = 704, hd = 64, ld = 3 * 384;
+  auto qkv = rnd(n * ld, 4);
+  std::vector<float> o(n * 384);
+  Buf scratch(kern::attention_scratch_bytes(n, hd));
+  for (auto _ : st)
+    kern::attention_f32(*ks, qkv.data(), ld, qkv.data() + 384, ld, qkv.data() + 768, ld, n, n, hd, 0.125f, scratch.p,
+                        o.data(), 384);
+  st.SetItemsProcessed(st.iterations() * 2 * n * n * hd);
+}
+void softmax(benchmark::State& st, const kern::KernelSet* ks) {
+  auto x = rnd(64 * 704, 5);
+  for (auto _ : st) ks->softmax_f32(x.data(), 64, 704, 704, 0.125f);
+  st.SetItemsProcessed(st.iterations() * 64 * 704);
+}
+void gelu(benchmark::State& st, const kern::KernelSet* ks) {
+  auto x = rnd(64 * 1536, 6);
+  for (auto _ : st) {
+    std::vector<float> y = x;
+    ks->gelu_f32(y.data(), static_cast<int64_t>(y.size()));
+    benchmark::DoNotOptimize(y.data());
+  }
+  st.SetItemsProcessed(st.iterations() * 64 * 1536);
+}
+void layernorm(benchmark::State& st, const kern::KernelSet* ks) {
+  auto x = rnd(64 * 384, 7), g = rnd(384, 8), b = rnd(384, 9);
+  std::vector<float> y(x.size());
+  for (auto _ : st) ks->layernorm_f32(x.data(), 64, 384, g.data(), b.data(), 1e-5f, y.data());
+  st.SetItemsProcessed(st.iterations() * 64 * 384);
+}
+void msda(benchmark::State& st, const kern::KernelSet* ks) {
+  const int32_t hw[8] = {32, 88, 16, 44, 8, 22, 4, 11};
+  const int64_t start[4] = {0, 2816, 3520, 3696}, keys = 3740, H = 8, hd = 32, L = 4, P = 8, nq = 64;
+  auto v = rnd(keys * H * hd, 10), loc = rnd(nq * H * L * P * 2, 11), aw = rnd(nq * H * L * P, 12);
+  for (float& l : loc) l = 0.5f + 0.4f * l;
+  std::vector<float> out(nq * H * hd);
+  const ref::MsdaLevels lv{4, hw, start};
+  for (auto _ : st) ks->msda_hm_f32(v.data(), keys, lv, H, hd, loc.data(), aw.data(), nq, P, out.data(), false);
+  st.SetItemsProcessed(st.iterations() * nq * H * L * P * 4 * hd);
+}
+
+void register_all() {
+  const kern::KernelSet* sets[4];
+  const int n = kern::available_kernels(sets, 4);
+  for (int i = 0; i < n; ++i) {
+    const kern::KernelSet* ks = sets[i];
+    const std::string p = ks->name;
+    const bool slow = ks == kern::scalar_kernels();
+    auto* b1 = benchmark::RegisterBenchmark((p + "/linear_f32/256x384x1536").c_str(), linear_f32, ks);
+    auto* b2 = benchmark::RegisterBenchmark((p + "/linear_bf16/256x384x1536").c_str(), linear_bf16, ks);
+    auto* b3 = benchmark::RegisterBenchmark((p + "/linear_s8/256x384x1536").c_str(), linear_s8, ks);
+    auto* b4 = benchmark::RegisterBenchmark((p + "/attention/704x64").c_str(), attention, ks);
+    benchmark::RegisterBenchmark((p + "/softmax/64x704").c_str(), softmax, ks);
+    benchmark::RegisterBenchmark((p + "/gelu/98304").c_str(), gelu, ks);
+    benchmark::RegisterBenchmark((p + "/layernorm/64x384").c_str(), layernorm, ks);
+    benchmark::RegisterBenchmark((p + "/msda/64cells").c_str(), msda, ks);
+    if (slow)
+      for (auto* b : {b1, b2, b3, b4}) b->Iterations(1);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  register_all();
+  benchmark::Initialize(&argc, argv);
+  std::printf("dt-bench-micro: cpu %s\n", kern::cpu_features());
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
+#else
+#include <cstdio>
+int main() {
+  std::printf("dt-bench-micro: built without Google Benchmark (cross build); nothing to run\n");
+  return 0;
+}
+#endif
