@@ -40,9 +40,13 @@ work=$(mktemp -d); trap 'rm -rf "$log" "$work"' EXIT
 check "unit tests (gtest)"            "$build/bin/dt-unit-tests"
 check "golden tiny vs PyTorch"        tests/golden/run_golden.sh "$build" tiny 7
 check "golden tiny vs PyTorch, seed 2" tests/golden/run_golden.sh "$build" tiny 2
+check "golden tiny full mode vs PyTorch" tests/golden/run_golden_full.sh "$build" tiny 7
 check "dt-op vs mmcv semantics"       "$py" tests/ops/test_dt_op.py --dt-op "$build/bin/dt-op"
+check "dt-op masked_attention vs dense" "$py" tests/ops/test_masked_attention.py --dt-op "$build/bin/dt-op"
 check "PyTorch reference self-test"   "$py" tools/reference/selftest.py
 no_san "no heap calls in the runtime"  "$build/bin/dt-test-no-alloc" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
+no_san "no heap calls in full mode"    "$build/bin/dt-test-no-alloc-full" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
+check "visibility PNG (nuscenes6)"    "$build/bin/dt-vis" --preset ecu --rig firmware/rigs/nuscenes6.json --mask "$work/mask.png"
 check "runtime symbols (nm -u)"       tests/lib/check_runtime_symbols.sh "$build/lib/libdtrt.a"
 check "runtime symbols check can fail" tests/lib/check_runtime_symbols.sh --selftest
 check "bad inputs give clear errors"  "$py" tests/bad_inputs/test_bad_inputs.py "$build"

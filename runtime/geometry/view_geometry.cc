@@ -38,29 +38,49 @@ void compute_plucker_rays(const ModelConfig& c, const Rig& rig, float* rays) {
   }
 }
 
-void compute_token_visibility(const ModelConfig& c, const Rig& rig, uint8_t* vis) {
+namespace {
+bool cell_visible(const ModelConfig& c, const Eigen::Matrix4d& M, const double* z, uint32_t h, uint32_t w) {
   constexpr double kEps = 1e-5;
+  double x, y;
+  bev_cell_centre(c, h, w, &x, &y);
+  for (uint32_t k = 0; k < kVisSlices; ++k) {
+    const Eigen::Vector4d q = M * Eigen::Vector4d(x, y, z[k], 1.0);
+    const double depth = q(2), dz = depth > kEps ? depth : kEps;
+    const double u = q(0) / dz / c.img_w, v = q(1) / dz / c.img_h;
+    if (depth > kEps && u > 0.0 && u < 1.0 && v > 0.0 && v < 1.0) return true;
+  }
+  return false;
+}
+
+Eigen::Matrix4d lidar2img(const ModelConfig& c, const RigCamera& cam) {
+  double l2i[16];
+  camera_lidar2img(cam, c.img_w, c.img_h, l2i);
+  return Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>>(l2i);
+}
+}  // namespace
+
+void compute_cell_visibility(const ModelConfig& c, const Rig& rig, uint8_t* cells) {
+  double z[kVisSlices];
+  for (uint32_t k = 0; k < kVisSlices; ++k) z[k] = vis_slice_z(c, k);
+  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+    const Eigen::Matrix4d M = lidar2img(c, rig.cams[cam]);
+    for (uint32_t h = 0; h < c.bev_h; ++h)
+      for (uint32_t w = 0; w < c.bev_w; ++w)
+        cells[(static_cast<size_t>(cam) * c.bev_h + h) * c.bev_w + w] = cell_visible(c, M, z, h, w) ? 1 : 0;
+  }
+}
+
+void compute_token_visibility(const ModelConfig& c, const Rig& rig, uint8_t* vis) {
   const uint32_t p = c.tok_patch;
   double z[kVisSlices];
   for (uint32_t k = 0; k < kVisSlices; ++k) z[k] = vis_slice_z(c, k);
   for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
-    double l2i[16];
-    camera_lidar2img(rig.cams[cam], c.img_w, c.img_h, l2i);
-    const Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> M(l2i);
+    const Eigen::Matrix4d M = lidar2img(c, rig.cams[cam]);
     for (uint32_t i = 0; i < kTokGrid; ++i)
       for (uint32_t j = 0; j < kTokGrid; ++j) {
         bool any = false;
         for (uint32_t h = p * i; h < p * i + p && !any; ++h)
-          for (uint32_t w = p * j; w < p * j + p && !any; ++w) {
-            double x, y;
-            bev_cell_centre(c, h, w, &x, &y);
-            for (uint32_t k = 0; k < kVisSlices && !any; ++k) {
-              const Eigen::Vector4d q = M * Eigen::Vector4d(x, y, z[k], 1.0);
-              const double depth = q(2), dz = depth > kEps ? depth : kEps;
-              const double u = q(0) / dz / c.img_w, v = q(1) / dz / c.img_h;
-              any = depth > kEps && u > 0.0 && u < 1.0 && v > 0.0 && v < 1.0;
-            }
-          }
+          for (uint32_t w = p * j; w < p * j + p && !any; ++w) any = cell_visible(c, M, z, h, w);
         vis[static_cast<size_t>(cam) * kTokGrid * kTokGrid + i * kTokGrid + j] = any ? 1 : 0;
       }
   }

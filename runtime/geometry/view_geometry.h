@@ -20,8 +20,12 @@ double vis_slice_z(const ModelConfig& cfg, uint32_t k);
 // (16·px + 8, 16·py + 8) of the model input, and its moment m = t_c × d̂ (metres).
 void compute_plucker_rays(const ModelConfig& cfg, const Rig& rig, float* rays);
 
-// vis [n_cams][1024]: 1 when some cell centre of scene token s = i·32 + j, at some of the
-// 8 height slices, projects in front of camera c and strictly inside its image (§3's test).
+// cells [n_cams][bev_h·bev_w]: 1 when the centre of BEV cell n = h·bev_w + w, at some of
+// the 8 height slices, projects in front of camera c and strictly inside its image (§3's test).
+void compute_cell_visibility(const ModelConfig& cfg, const Rig& rig, uint8_t* cells);
+
+// vis [n_cams][1024]: the OR of compute_cell_visibility over the p×p cells of scene token
+// s = i·32 + j (docs/model.md §6: the decoder's mask M).
 void compute_token_visibility(const ModelConfig& cfg, const Rig& rig, uint8_t* vis);
 
 }  // namespace dtrt

@@ -1,0 +1,312 @@
+// dt-vis: pictures and outputs of the decoder ("full" mode).
+//
+//   dt-vis --rig RIG.json (--preset P | --model M.dtm) --mask MASK.png [--cells] [--scale S]
+//       The BEV visibility mask of docs/model.md §6 as a PNG: one colour per camera, the mean
+//       colour where cameras overlap, black where no camera sees. Up is +x (forward), left
+//       is +y (left), the ego vehicle (a white square) in the middle. Default: the decoder's
+//       token mask M (32×32 scene tokens); --cells: the same test per BEV cell, the finer
+//       wedges. Needs only the config (a preset or a model file) and the rig.
+//
+//   dt-vis --model M.dtm --rig RIG.json --inputs IN.safetensors [--out OUT.safetensors]
+//          [--views PREFIX] [--keep-stages] [--tile N] [--frames N]
+//       Runs the model in full mode on IN's `images` [n_cams, 3, H, W]. --out writes the
+//       decoder's outputs (docs/model.md "Stage outputs", full mode), scene_tokens and
+//       decoder.token_vis, and with --keep-stages the tokenizer's stages too (the golden
+//       test). --views writes PREFIX_{input,rgb,depth,semantics,occupancy}.png: the six
+//       views in a grid (per-picture min-max scaling; semantics and occupancy as class
+//       colours, occupancy seen from above: the class of the highest non-empty voxel).
+//       --frames N runs N frames and prints the median time of one.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "firmware/rig_file.h"
+#include "quant/safetensors.h"
+#include "runtime/geometry/view_geometry.h"
+#include "runtime/graph/pipeline.h"
+#include "tools/common/host_runtime.h"
+#include "tools/common/png.h"
+
+using namespace dtrt;
+
+namespace {
+
+int fail(const Status& s) {
+  std::fprintf(stderr, "dt-vis: %s\n", s.message);
+  return 1;
+}
+
+const uint8_t kCamColours[kMaxCams][3] = {{230, 25, 75},  {60, 180, 75},  {0, 130, 200},  {255, 225, 25},
+                                          {145, 30, 180}, {70, 240, 240}, {245, 130, 48}, {240, 50, 230}};
+// 18 class colours (17 semantic classes + empty, nuScenes-lidarseg order is not implied).
+const uint8_t kClassColours[18][3] = {
+    {0, 0, 0},       {112, 128, 144}, {220, 20, 60},  {255, 127, 80},  {255, 158, 0}, {233, 150, 70},
+    {255, 61, 99},   {0, 0, 230},     {47, 79, 79},   {255, 140, 0},   {255, 99, 71}, {0, 207, 191},
+    {175, 0, 75},    {75, 0, 75},     {112, 180, 60}, {222, 184, 135}, {0, 175, 0},   {40, 40, 40}};
+
+// BEV picture of a [n_cams][gh][gw] visibility grid (row h ↔ y, column w ↔ x).
+std::vector<uint8_t> bev_picture(const uint8_t* vis, uint32_t cams, uint32_t gh, uint32_t gw, int s, int* W, int* H) {
+  *W = static_cast<int>(gh) * s, *H = static_cast<int>(gw) * s;  // columns run along y, rows along x
+  std::vector<uint8_t> px(static_cast<size_t>(*W) * static_cast<size_t>(*H) * 3, 0);
+  for (int r = 0; r < *H; ++r)
+    for (int q = 0; q < *W; ++q) {
+      const uint32_t w = gw - 1 - static_cast<uint32_t>(r / s);  // up = +x
+      const uint32_t h = gh - 1 - static_cast<uint32_t>(q / s);  // left = +y
+      int n = 0, acc[3] = {0, 0, 0};
+      for (uint32_t c = 0; c < cams; ++c)
+        if (vis[(static_cast<size_t>(c) * gh + h) * gw + w]) {
+          ++n;
+          for (int k = 0; k < 3; ++k) acc[k] += kCamColours[c][k];
+        }
+      uint8_t* p = &px[(static_cast<size_t>(r) * static_cast<size_t>(*W) + static_cast<size_t>(q)) * 3];
+      for (int k = 0; k < 3 && n > 0; ++k) p[k] = static_cast<uint8_t>(acc[k] / n);
+      // A faint grid between scene tokens; the ego square in the middle (±2 m).
+      const bool edge = s >= 8 && (r % s == 0 || q % s == 0);
+      if (edge)
+        for (int k = 0; k < 3; ++k) p[k] = static_cast<uint8_t>(p[k] * 3 / 4);
+      if (std::abs(r - *H / 2) < *H / 50 + 1 && std::abs(q - *W / 2) < *W / 100 + 1) p[0] = p[1] = p[2] = 255;
+    }
+  return px;
+}
+
+int write_mask(const ModelConfig& cfg, const Rig& rig, const std::string& path, bool cells, int scale) {
+  std::vector<uint8_t> vis;
+  uint32_t gh = kTokGrid, gw = kTokGrid;
+  if (cells) {
+    gh = cfg.bev_h, gw = cfg.bev_w;
+    vis.resize(static_cast<size_t>(cfg.n_cams) * gh * gw);
+    compute_cell_visibility(cfg, rig, vis.data());
+  } else {
+    vis.resize(static_cast<size_t>(cfg.n_cams) * kTokGrid * kTokGrid);
+    compute_token_visibility(cfg, rig, vis.data());
+  }
+  if (scale <= 0) scale = static_cast<int>(std::max(1u, 512 / gw));
+  int W, H;
+  const std::vector<uint8_t> px = bev_picture(vis.data(), cfg.n_cams, gh, gw, scale, &W, &H);
+  Status s = write_png(path, W, H, 3, px.data());
+  if (!s.ok()) return fail(s);
+  int seen_by[kMaxCams + 1] = {0};
+  for (uint32_t i = 0; i < gh * gw; ++i) {
+    int n = 0;
+    for (uint32_t c = 0; c < cfg.n_cams; ++c) n += vis[c * gh * gw + i];
+    ++seen_by[n];
+  }
+  std::printf("dt-vis: %s mask (%u x %u %s, %s rig, 8 height slices) -> %s (%dx%d)\n", cells ? "cell" : "token", gh, gw,
+              cells ? "BEV cells" : "scene tokens", rig.name, path.c_str(), W, H);
+  for (uint32_t c = 0; c < cfg.n_cams; ++c) {
+    int n = 0;
+    for (uint32_t i = 0; i < gh * gw; ++i) n += vis[c * gh * gw + i];
+    std::printf("  camera %u %-16s colour (%3u,%3u,%3u): sees %5d of %u\n", c, rig.cams[c].name, kCamColours[c][0],
+                kCamColours[c][1], kCamColours[c][2], n, gh * gw);
+  }
+  std::printf("  seen by 0 cameras (black): %d, by 1: %d, by 2: %d, by 3+: %d\n", seen_by[0], seen_by[1], seen_by[2],
+              static_cast<int>(gh * gw) - seen_by[0] - seen_by[1] - seen_by[2]);
+  return 0;
+}
+
+// Lays the n_cams images [cam][H][W][ch] out 2 rows × ceil(n/2) columns, 4 px apart.
+struct Grid {
+  int cols, rows, W, H, img_w, img_h;
+  std::vector<uint8_t> px;
+  Grid(int n, int w, int h) : cols((n + 1) / 2), rows(n > 1 ? 2 : 1), img_w(w), img_h(h) {
+    W = cols * w + (cols - 1) * 4, H = rows * h + (rows - 1) * 4;
+    px.assign(static_cast<size_t>(W) * static_cast<size_t>(H) * 3, 32);
+  }
+  uint8_t* at(int cam, int y, int x) {
+    const int gx = (cam % cols) * (img_w + 4) + x, gy = (cam / cols) * (img_h + 4) + y;
+    return &px[(static_cast<size_t>(gy) * static_cast<size_t>(W) + static_cast<size_t>(gx)) * 3];
+  }
+};
+
+uint8_t scaled(float v, float lo, float hi) {
+  const float t = hi > lo ? (v - lo) / (hi - lo) : 0.5f;
+  return static_cast<uint8_t>(std::lround(255.0f * std::min(1.0f, std::max(0.0f, t))));
+}
+
+// value(cam, y, x, k) for k < 3 (gray: k = 0 only).
+template <typename F>
+Status write_views(const std::string& path, int cams, int w, int h, bool gray, F value) {
+  float lo = INFINITY, hi = -INFINITY;
+  for (int c = 0; c < cams; ++c)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        for (int k = 0; k < (gray ? 1 : 3); ++k) {
+          const float v = value(c, y, x, k);
+          lo = std::min(lo, v), hi = std::max(hi, v);
+        }
+  Grid g(cams, w, h);
+  for (int c = 0; c < cams; ++c)
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x)
+        for (int k = 0; k < 3; ++k) g.at(c, y, x)[k] = scaled(value(c, y, x, gray ? 0 : k), lo, hi);
+  return write_png(path, g.W, g.H, 3, g.px.data());
+}
+
+Status write_all_views(const Pipeline& pipe, const ModelConfig& c, const std::vector<float>& images,
+                       const std::string& prefix) {
+  const int cams = static_cast<int>(c.n_cams), W = static_cast<int>(c.img_w), H = static_cast<int>(c.img_h);
+  const Decoder& d = pipe.decoder();
+  const float* rgb = d.output(Decoder::kOutRgb).f32();
+  const float* depth = d.output(Decoder::kOutDepth).f32();
+  const float* sem = d.output(Decoder::kOutSemantics).f32();
+  const size_t HW = static_cast<size_t>(H) * static_cast<size_t>(W);
+  Status s = write_views(prefix + "_input.png", cams, W, H, false, [&](int cam, int y, int x, int k) {
+    return images[(static_cast<size_t>(cam) * 3 + static_cast<size_t>(k)) * HW + static_cast<size_t>(y) * W + x];
+  });
+  if (s.ok())
+    s = write_views(prefix + "_rgb.png", cams, W, H, false, [&](int cam, int y, int x, int k) {
+      return rgb[((static_cast<size_t>(cam) * HW + static_cast<size_t>(y) * W + x) * 3) + static_cast<size_t>(k)];
+    });
+  if (s.ok())
+    s = write_views(prefix + "_depth.png", cams, W, H, true, [&](int cam, int y, int x, int) {
+      return -depth[static_cast<size_t>(cam) * HW + static_cast<size_t>(y) * W + x];  // near = bright
+    });
+  if (!s.ok()) return s;
+  Grid g(cams, W, H);
+  for (int cam = 0; cam < cams; ++cam)
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const float* l = sem + (static_cast<size_t>(cam) * HW + static_cast<size_t>(y) * W + x) * kSemClasses;
+        const int k = static_cast<int>(std::max_element(l, l + kSemClasses) - l);
+        std::memcpy(g.at(cam, y, x), kClassColours[k], 3);
+      }
+  if (!(s = write_png(prefix + "_semantics.png", g.W, g.H, 3, g.px.data())).ok()) return s;
+  // Occupancy from above: [X][Y][Z][18], up = +x, left = +y; class 17 is empty.
+  const float* occ = d.output(Decoder::kOutOccupancy).f32();
+  std::vector<uint8_t> top(static_cast<size_t>(kOccX) * kOccY * 3, 0);
+  for (uint32_t ix = 0; ix < kOccX; ++ix)
+    for (uint32_t iy = 0; iy < kOccY; ++iy)
+      for (int iz = static_cast<int>(kOccZ) - 1; iz >= 0; --iz) {
+        const float* l = occ + ((static_cast<size_t>(ix) * kOccY + iy) * kOccZ + static_cast<size_t>(iz)) * kOccClasses;
+        const int k = static_cast<int>(std::max_element(l, l + kOccClasses) - l);
+        if (k == static_cast<int>(kOccClasses) - 1) continue;
+        std::memcpy(&top[((kOccX - 1 - ix) * kOccY + (kOccY - 1 - iy)) * 3], kClassColours[k], 3);
+        break;
+      }
+  return write_png(prefix + "_occupancy.png", static_cast<int>(kOccY), static_cast<int>(kOccX), 3, top.data());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string rig_path, preset, model_path, mask_path, in_path, out_path, views;
+  bool cells = false, keep = false;
+  int scale = 0, tile = 64, frames = 1;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool has = i + 1 < argc;
+    if (a == "--cells") cells = true;
+    else if (a == "--keep-stages") keep = true;
+    else if (a == "--rig" && has) rig_path = argv[++i];
+    else if (a == "--preset" && has) preset = argv[++i];
+    else if (a == "--model" && has) model_path = argv[++i];
+    else if (a == "--mask" && has) mask_path = argv[++i];
+    else if (a == "--inputs" && has) in_path = argv[++i];
+    else if (a == "--out" && has) out_path = argv[++i];
+    else if (a == "--views" && has) views = argv[++i];
+    else if (a == "--scale" && has) scale = std::atoi(argv[++i]);
+    else if (a == "--tile" && has) tile = std::atoi(argv[++i]);
+    else if (a == "--frames" && has) frames = std::atoi(argv[++i]);
+    else {
+      std::fprintf(stderr, "dt-vis: unknown or incomplete option '%s'\n"
+                           "usage: dt-vis --rig R (--preset P | --model M) --mask OUT.png [--cells] [--scale S]\n"
+                           "       dt-vis --model M --rig R --inputs IN.safetensors [--out OUT.safetensors] "
+                           "[--views PREFIX] [--keep-stages] [--tile N] [--frames N]\n", a.c_str());
+      return 2;
+    }
+  }
+  if (rig_path.empty() || (preset.empty() == model_path.empty()) || (mask_path.empty() && in_path.empty())) {
+    std::fprintf(stderr, "dt-vis: give --rig, one of --preset / --model, and --mask and/or --inputs (see the source header)\n");
+    return 2;
+  }
+  if (!in_path.empty() && model_path.empty()) {
+    std::fprintf(stderr, "dt-vis: --inputs needs --model (the weights)\n");
+    return 2;
+  }
+  if (frames < 1 || tile < 1 || tile > 1024) {
+    std::fprintf(stderr, "dt-vis: --frames must be >= 1 and --tile in [1, 1024]\n");
+    return 2;
+  }
+  Rig rig;
+  Status s = load_rig_file(rig_path, &rig);
+  if (!s.ok()) return fail(s);
+  HostModel model;
+  ModelConfig cfg;
+  if (!model_path.empty()) {
+    if (!(s = load_model(model_path, &model)).ok()) return fail(s);
+    cfg = model.file.config;
+  } else if (!preset_config(preset.c_str(), &cfg)) {
+    std::fprintf(stderr, "dt-vis: unknown preset '%s' (tiny, ecu, paper)\n", preset.c_str());
+    return 2;
+  }
+  if (rig.n_cams != cfg.n_cams)
+    return fail(make_status(StatusCode::kBadRig, "rig '%s' has %u cameras, the model expects %u", rig.name, rig.n_cams,
+                            cfg.n_cams));
+  if (!mask_path.empty() && write_mask(cfg, rig, mask_path, cells, scale) != 0) return 1;
+  if (in_path.empty()) return 0;
+
+  // Full mode on the input frame set.
+  SafetensorsFile in;
+  if (!(s = in.open(in_path)).ok()) return fail(s);
+  PipelineOptions opts;
+  opts.mode = RunMode::kFull;
+  opts.keep_stages = keep;
+  opts.decoder.attn_tile = tile;
+  std::unique_ptr<Pipeline> pipe(new Pipeline);
+  if (!(s = pipe->plan(cfg, opts)).ok()) return fail(s);
+  std::vector<uint8_t> arena(pipe->required_arena_bytes());
+  if (!(s = pipe->init(model.file, rig, arena.data(), arena.size(), opts)).ok()) return fail(s);
+  const TensorView input = pipe->input();
+  const SafeTensor* images = in.find("images");
+  const std::vector<int64_t> want(input.shape, input.shape + input.ndim);
+  if (images == nullptr || images->dtype != DType::kF32 || images->shape != want)
+    return fail(make_status(StatusCode::kShapeMismatch, "inputs must hold f32 'images' [%lld, 3, %lld, %lld]",
+                            static_cast<long long>(want[0]), static_cast<long long>(want[2]),
+                            static_cast<long long>(want[3])));
+  std::vector<float> frame(static_cast<size_t>(input.numel()));
+  std::memcpy(frame.data(), images->data, input.nbytes());
+  std::vector<double> times;
+  for (int f = 0; f < frames; ++f) {
+    std::memcpy(input.data, frame.data(), input.nbytes());
+    const double t0 = now_seconds();
+    if (!(s = pipe->run()).ok()) return fail(s);
+    times.push_back(now_seconds() - t0);
+  }
+  std::sort(times.begin(), times.end());
+  const DecoderTiles& t = pipe->decoder().tiles();
+  const double pairs = static_cast<double>(t.n_tokens) * t.n_tokens;
+  std::printf("dt-vis: %s preset, full mode, arena %zu bytes (%.1f MiB), %d tokens, %d tiles (%d groups), "
+              "skipped %.1f%% of tile pairs / %.1f%% of token pairs, frame %.3f s (median of %d)\n",
+              cfg.preset, arena.size(), static_cast<double>(arena.size()) / (1024.0 * 1024.0), t.n_tokens, t.n_tiles,
+              t.n_groups, 100.0 * static_cast<double>(t.tiles[0]) / (static_cast<double>(t.n_tiles) * t.n_tiles),
+              100.0 * static_cast<double>(t.pairs[0]) / pairs, times[times.size() / 2], frames);
+
+  if (!out_path.empty()) {
+    SafetensorsWriter w;
+    auto add = [&](const char* name, const TensorView& v) {
+      w.add(name, DType::kF32, std::vector<int64_t>(v.shape, v.shape + v.ndim), v.data, v.nbytes());
+    };
+    bool has_tokens = false;
+    if (keep)
+      for (int i = 0; i < pipe->tokenizer().stage_count(); ++i) {
+        add(pipe->tokenizer().stage_name(i), pipe->tokenizer().stage(i));
+        has_tokens = has_tokens || std::strcmp(pipe->tokenizer().stage_name(i), "scene_tokens") == 0;
+      }
+    if (!has_tokens) add("scene_tokens", pipe->scene_tokens());
+    const Decoder& d = pipe->decoder();
+    for (int i = 0; i < d.stage_count(); ++i) add(d.stage_name(i), d.stage(i));
+    std::vector<float> vis(static_cast<size_t>(cfg.n_cams) * kTokGrid * kTokGrid);
+    for (size_t i = 0; i < vis.size(); ++i) vis[i] = d.token_visibility()[i] ? 1.0f : 0.0f;
+    w.add("decoder.token_vis", DType::kF32, {cfg.n_cams, kTokGrid, kTokGrid}, vis.data(), vis.size() * sizeof(float));
+    if (!(s = w.write(out_path)).ok()) return fail(s);
+    std::printf("dt-vis: outputs -> %s\n", out_path.c_str());
+  }
+  if (!views.empty()) {
+    if (!(s = write_all_views(*pipe, cfg, frame, views)).ok()) return fail(s);
+    std::printf("dt-vis: views -> %s_{input,rgb,depth,semantics,occupancy}.png\n", views.c_str());
+  }
+  return 0;
+}
