@@ -46,11 +46,15 @@ double median(std::vector<double> v) {
 #if defined(__x86_64__)
 __attribute__((target("avx512f,fma"))) double fma_loop(int64_t iters) {
   __m512 acc[24];
+#pragma GCC unroll 24
   for (int i = 0; i < 24; ++i) acc[i] = _mm512_set1_ps(static_cast<float>(i) * 1e-3f);
   const __m512 a = _mm512_set1_ps(0.999f), b = _mm512_set1_ps(1e-4f);
-  for (int64_t it = 0; it < iters; ++it)
+  for (int64_t it = 0; it < iters; ++it) {
+#pragma GCC unroll 24
     for (int i = 0; i < 24; ++i) acc[i] = _mm512_fmadd_ps(acc[i], a, b);
+  }
   __m512 s = acc[0];
+#pragma GCC unroll 24
   for (int i = 1; i < 24; ++i) s = _mm512_add_ps(s, acc[i]);
   alignas(64) float o[16];
   _mm512_store_ps(o, s);
@@ -58,11 +62,15 @@ __attribute__((target("avx512f,fma"))) double fma_loop(int64_t iters) {
 }
 __attribute__((target("avx512f,avx512bw,avx512vnni"))) double vnni_loop(int64_t iters) {
   __m512i acc[24];
+#pragma GCC unroll 24
   for (int i = 0; i < 24; ++i) acc[i] = _mm512_set1_epi32(i);
   const __m512i a = _mm512_set1_epi8(3), b = _mm512_set1_epi8(-2);
-  for (int64_t it = 0; it < iters; ++it)
+  for (int64_t it = 0; it < iters; ++it) {
+#pragma GCC unroll 24
     for (int i = 0; i < 24; ++i) acc[i] = _mm512_dpbusd_epi32(acc[i], a, b);
+  }
   __m512i s = acc[0];
+#pragma GCC unroll 24
   for (int i = 1; i < 24; ++i) s = _mm512_add_epi32(s, acc[i]);
   alignas(64) int32_t o[16];
   _mm512_store_si512(o, s);

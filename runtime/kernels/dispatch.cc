@@ -158,24 +158,35 @@ const char* cpu_features() {
 }
 
 size_t attention_scratch_bytes(int64_t nk, int64_t hd) {
-  return static_cast<size_t>(kLinearChunkM * nk) * sizeof(float) + linear_pack_bytes(hd) + 64;
+  const size_t scores = (static_cast<size_t>(kLinearChunkM * nk) * sizeof(float) + 63) / 64 * 64;
+  const size_t vt = (static_cast<size_t>(hd * nk) * sizeof(float) + 63) / 64 * 64;
+  return scores + vt + linear_pack_bytes(nk > hd ? nk : hd) + 64;
 }
 
+// Scores S = Q·Kᵀ and the output O = P·V both run as Linears (K's rows are the weights of
+// the first; Vᵀ, transposed once per head, those of the second), so attention gets the
+// packed-panel GEMM of the active set. Queries in tiles of kLinearChunkM.
 void attention_f32(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                    int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                    int64_t ldo) {
-  float* s = static_cast<float*>(scratch);  // [kLinearChunkM][nk] scores
-  void* pack = reinterpret_cast<uint8_t*>(scratch) + (static_cast<size_t>(kLinearChunkM * nk) * sizeof(float) + 63) / 64 * 64;
+  uint8_t* base = static_cast<uint8_t*>(scratch);
+  float* s = reinterpret_cast<float*>(base);  // [kLinearChunkM][nk] scores
+  base += (static_cast<size_t>(kLinearChunkM * nk) * sizeof(float) + 63) / 64 * 64;
+  float* vt = reinterpret_cast<float*>(base);  // [hd][nk]
+  base += (static_cast<size_t>(hd * nk) * sizeof(float) + 63) / 64 * 64;
+  void* pack = base;
+  if (nk == 0) {
+    for (int64_t r = 0; r < nq; ++r)
+      for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
+    return;
+  }
+  for (int64_t j = 0; j < nk; ++j)
+    for (int64_t d = 0; d < hd; ++d) vt[d * nk + j] = v[j * ldv + d];
   for (int64_t i = 0; i < nq; i += kLinearChunkM) {
     const int64_t m = nq - i < kLinearChunkM ? nq - i : kLinearChunkM;
-    if (nk == 0) {
-      for (int64_t r = 0; r < m; ++r)
-        for (int64_t d = 0; d < hd; ++d) out[(i + r) * ldo + d] = 0.0f;
-      continue;
-    }
     ks.linear_f32(q + i * ldq, m, hd, ldq, k, ldk, nullptr, nk, s, nk, Act::kNone, pack);
     ks.softmax_f32(s, m, nk, nk, scale);
-    ks.gemm_nn_f32(s, m, nk, nk, v, ldv, hd, out + i * ldo, ldo);
+    ks.linear_f32(s, m, nk, nk, vt, nk, nullptr, hd, out + i * ldo, ldo, Act::kNone, pack);
   }
 }
 

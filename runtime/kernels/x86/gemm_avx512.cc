@@ -36,18 +36,45 @@ inline int64_t panels(int64_t m) { return (m + kP - 1) / kP; }
 
 // --- Input packing ---------------------------------------------------------------------
 
-// fp32 panel [K][16]: a 16×16 block at a time through a gather.
+// In-register 16×16 transpose (unpack, 128-bit lane shuffles).
+inline void transpose16(__m512* r) {
+  __m512 t[16];
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[4 * i] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0x44);
+    r[4 * i + 1] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0xee);
+    r[4 * i + 2] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0x44);
+    r[4 * i + 3] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0xee);
+  }
+  for (int h = 0; h < 2; ++h)
+    for (int i = 0; i < 4; ++i) {
+      t[8 * h + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0x88);
+      t[8 * h + 4 + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0xdd);
+    }
+  for (int i = 0; i < 8; ++i) {
+    r[i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0x88);
+    r[8 + i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0xdd);
+  }
+}
+
+// fp32 panel [K][16]: 16×16 blocks loaded row-wise and transposed in registers.
 void pack_f32(const float* x, int64_t mc, int64_t K, int64_t ldx, float* pk) {
   for (int64_t p = 0; p < panels(mc); ++p) {
     float* dst = pk + p * K * kP;
     const int64_t rows = mc - p * kP < kP ? mc - p * kP : kP;
-    const __mmask16 live = static_cast<__mmask16>((1u << rows) - 1u);
-    alignas(64) int32_t idx[16];
-    for (int i = 0; i < 16; ++i) idx[i] = static_cast<int32_t>((i < rows ? i : 0) * ldx);
-    const __m512i vidx = _mm512_load_si512(idx);
     const float* src = x + p * kP * ldx;
-    for (int64_t k = 0; k < K; ++k)
-      _mm512_store_ps(dst + k * kP, _mm512_mask_i32gather_ps(_mm512_setzero_ps(), live, vidx, src + k, 4));
+    for (int64_t k0 = 0; k0 < K; k0 += 16) {
+      const int64_t left = K - k0;
+      const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+      __m512 r[16];
+      for (int i = 0; i < 16; ++i) r[i] = i < rows ? _mm512_maskz_loadu_ps(mk, src + i * ldx + k0) : _mm512_setzero_ps();
+      transpose16(r);
+      const int64_t n = left < 16 ? left : 16;
+      for (int64_t j = 0; j < n; ++j) _mm512_store_ps(dst + (k0 + j) * kP, r[j]);
+    }
   }
 }
 
@@ -145,21 +172,27 @@ inline void store_tile(const __m512* v, int np, int nr, int64_t m0, int64_t mc, 
 
 // --- fp32 ------------------------------------------------------------------------------
 
-template <int NP>
-void tile_f32(const float* pk, int64_t K, const float* const* wr, __m512* acc) {
-  for (int i = 0; i < NP * kNR; ++i) acc[i] = _mm512_setzero_ps();
+// Register tile over packed panel(s) `pk` and kNR weight rows. Rows are either kNR
+// consecutive rows `ldw` apart from w0 (the fast path: three base pointers and the stride
+// keep the addressing in registers) or, for the last tile of N, the row pointers wr[].
+template <int NP, bool kStrided>
+void tile_f32(const float* pk, int64_t K, const float* w0, int64_t ldw, const float* const* wr, __m512* out) {
+  __m512 c[NP * kNR];
+  for (int i = 0; i < NP * kNR; ++i) c[i] = _mm512_setzero_ps();
   const float* a0 = pk;
   const float* a1 = pk + K * kP;
+  const float* rb[3] = {w0, w0 + 4 * ldw, w0 + 8 * ldw};
   for (int64_t k = 0; k < K; ++k) {
     const __m512 x0 = _mm512_load_ps(a0 + k * kP);
     const __m512 x1 = NP == 2 ? _mm512_load_ps(a1 + k * kP) : x0;
 #pragma GCC unroll 12
     for (int j = 0; j < kNR; ++j) {
-      const __m512 b = _mm512_set1_ps(wr[j][k]);
-      acc[j] = _mm512_fmadd_ps(x0, b, acc[j]);
-      if (NP == 2) acc[kNR + j] = _mm512_fmadd_ps(x1, b, acc[kNR + j]);
+      const __m512 b = _mm512_set1_ps(kStrided ? rb[j / 4][(j % 4) * ldw + k] : wr[j][k]);
+      c[j] = _mm512_fmadd_ps(x0, b, c[j]);
+      if (NP == 2) c[kNR + j] = _mm512_fmadd_ps(x1, b, c[kNR + j]);
     }
   }
+  for (int i = 0; i < NP * kNR; ++i) out[i] = c[i];
 }
 
 }  // namespace
@@ -176,11 +209,18 @@ void linear_f32(const float* x, int64_t M, int64_t K, int64_t ldx, const float* 
       const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
       const float* wr[kNR];
       for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * ldw;
+      const float* w0 = w + n0 * ldw;
       for (int64_t p = 0; p < panels(mc); p += 2) {
         __m512 acc[2 * kNR];
         const int np = panels(mc) - p >= 2 ? 2 : 1;
-        if (np == 2) tile_f32<2>(pk + p * K * kP, K, wr, acc);
-        else tile_f32<1>(pk + p * K * kP, K, wr, acc);
+        const float* a = pk + p * K * kP;
+        if (nr == kNR) {
+          if (np == 2) tile_f32<2, true>(a, K, w0, ldw, wr, acc);
+          else tile_f32<1, true>(a, K, w0, ldw, wr, acc);
+        } else {
+          if (np == 2) tile_f32<2, false>(a, K, w0, ldw, wr, acc);
+          else tile_f32<1, false>(a, K, w0, ldw, wr, acc);
+        }
         for (int q = 0; q < np; ++q)
           for (int j = 0; j < nr; ++j)
             if (bias) acc[q * kNR + j] = _mm512_add_ps(acc[q * kNR + j], _mm512_set1_ps(bias[n0 + j]));
@@ -201,25 +241,36 @@ inline int32_t load_pair(const uint16_t* row, int64_t g, int64_t K) {
   return v;
 }
 
-template <int NP>
-void tile_bf16(const uint16_t* pk, int64_t G, int64_t K, const uint16_t* const* wr, __m512* acc) {
-  for (int i = 0; i < NP * kNR; ++i) acc[i] = _mm512_setzero_ps();
+template <int NP, bool kStrided>
+void tile_bf16(const uint16_t* pk, int64_t G, int64_t K, const uint16_t* w0, const uint16_t* const* wr, __m512* out) {
+  __m512 c[NP * kNR];
+  for (int i = 0; i < NP * kNR; ++i) c[i] = _mm512_setzero_ps();
   const uint16_t* a0 = pk;
   const uint16_t* a1 = pk + G * 32;
+  const uint16_t* rb[3] = {w0, w0 + 4 * K, w0 + 8 * K};
   const int64_t Gfull = K / 2;
-  for (int64_t g = 0; g < G; ++g) {
+  for (int64_t g = 0; g < Gfull; ++g) {
     const __m512bh x0 = (__m512bh)(_mm512_load_si512(a0 + g * 32));
     const __m512bh x1 = NP == 2 ? (__m512bh)(_mm512_load_si512(a1 + g * 32)) : x0;
 #pragma GCC unroll 12
     for (int j = 0; j < kNR; ++j) {
       int32_t pr;
-      if (g < Gfull) std::memcpy(&pr, wr[j] + 2 * g, 4);
-      else pr = load_pair(wr[j], g, K);
+      std::memcpy(&pr, (kStrided ? rb[j / 4] + (j % 4) * K : wr[j]) + 2 * g, 4);
       const __m512bh b = (__m512bh)(_mm512_set1_epi32(pr));
-      acc[j] = _mm512_dpbf16_ps(acc[j], x0, b);
-      if (NP == 2) acc[kNR + j] = _mm512_dpbf16_ps(acc[kNR + j], x1, b);
+      c[j] = _mm512_dpbf16_ps(c[j], x0, b);
+      if (NP == 2) c[kNR + j] = _mm512_dpbf16_ps(c[kNR + j], x1, b);
     }
   }
+  for (int64_t g = Gfull; g < G; ++g) {  // odd K: the last pair has one weight
+    const __m512bh x0 = (__m512bh)(_mm512_load_si512(a0 + g * 32));
+    const __m512bh x1 = NP == 2 ? (__m512bh)(_mm512_load_si512(a1 + g * 32)) : x0;
+    for (int j = 0; j < kNR; ++j) {
+      const __m512bh b = (__m512bh)(_mm512_set1_epi32(load_pair(kStrided ? rb[j / 4] + (j % 4) * K : wr[j], g, K)));
+      c[j] = _mm512_dpbf16_ps(c[j], x0, b);
+      if (NP == 2) c[kNR + j] = _mm512_dpbf16_ps(c[kNR + j], x1, b);
+    }
+  }
+  for (int i = 0; i < NP * kNR; ++i) out[i] = c[i];
 }
 }  // namespace
 
@@ -235,11 +286,18 @@ void linear_bf16(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16
       const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
       const uint16_t* wr[kNR];
       for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
+      const uint16_t* w0 = w + n0 * K;
       for (int64_t p = 0; p < panels(mc); p += 2) {
         __m512 acc[2 * kNR];
         const int np = panels(mc) - p >= 2 ? 2 : 1;
-        if (np == 2) tile_bf16<2>(pk + p * G * 32, G, K, wr, acc);
-        else tile_bf16<1>(pk + p * G * 32, G, K, wr, acc);
+        const uint16_t* a = pk + p * G * 32;
+        if (nr == kNR) {
+          if (np == 2) tile_bf16<2, true>(a, G, K, w0, wr, acc);
+          else tile_bf16<1, true>(a, G, K, w0, wr, acc);
+        } else {
+          if (np == 2) tile_bf16<2, false>(a, G, K, w0, wr, acc);
+          else tile_bf16<1, false>(a, G, K, w0, wr, acc);
+        }
         for (int q = 0; q < np; ++q)
           for (int j = 0; j < nr; ++j)
             if (bias) acc[q * kNR + j] = _mm512_add_ps(acc[q * kNR + j], _mm512_set1_ps(bias[n0 + j]));
@@ -259,25 +317,36 @@ inline int32_t load_quad(const int8_t* row, int64_t g, int64_t K) {
   return v;
 }
 
-template <int NP>
-void tile_s8(const uint8_t* pk, int64_t G, int64_t K, const int8_t* const* wr, __m512i* acc) {
-  for (int i = 0; i < NP * kNR; ++i) acc[i] = _mm512_setzero_si512();
+template <int NP, bool kStrided>
+void tile_s8(const uint8_t* pk, int64_t G, int64_t K, const int8_t* w0, const int8_t* const* wr, __m512i* out) {
+  __m512i c[NP * kNR];
+  for (int i = 0; i < NP * kNR; ++i) c[i] = _mm512_setzero_si512();
   const uint8_t* a0 = pk;
   const uint8_t* a1 = pk + G * 64;
+  const int8_t* rb[3] = {w0, w0 + 4 * K, w0 + 8 * K};
   const int64_t Gfull = K / 4;
-  for (int64_t g = 0; g < G; ++g) {
+  for (int64_t g = 0; g < Gfull; ++g) {
     const __m512i x0 = _mm512_load_si512(a0 + g * 64);
     const __m512i x1 = NP == 2 ? _mm512_load_si512(a1 + g * 64) : x0;
 #pragma GCC unroll 12
     for (int j = 0; j < kNR; ++j) {
       int32_t q;
-      if (g < Gfull) std::memcpy(&q, wr[j] + 4 * g, 4);
-      else q = load_quad(wr[j], g, K);
+      std::memcpy(&q, (kStrided ? rb[j / 4] + (j % 4) * K : wr[j]) + 4 * g, 4);
       const __m512i b = _mm512_set1_epi32(q);
-      acc[j] = _mm512_dpbusd_epi32(acc[j], x0, b);
-      if (NP == 2) acc[kNR + j] = _mm512_dpbusd_epi32(acc[kNR + j], x1, b);
+      c[j] = _mm512_dpbusd_epi32(c[j], x0, b);
+      if (NP == 2) c[kNR + j] = _mm512_dpbusd_epi32(c[kNR + j], x1, b);
     }
   }
+  for (int64_t g = Gfull; g < G; ++g) {  // K % 4: the last group is zero-padded
+    const __m512i x0 = _mm512_load_si512(a0 + g * 64);
+    const __m512i x1 = NP == 2 ? _mm512_load_si512(a1 + g * 64) : x0;
+    for (int j = 0; j < kNR; ++j) {
+      const __m512i b = _mm512_set1_epi32(load_quad(kStrided ? rb[j / 4] + (j % 4) * K : wr[j], g, K));
+      c[j] = _mm512_dpbusd_epi32(c[j], x0, b);
+      if (NP == 2) c[kNR + j] = _mm512_dpbusd_epi32(c[kNR + j], x1, b);
+    }
+  }
+  for (int i = 0; i < NP * kNR; ++i) out[i] = c[i];
 }
 }  // namespace
 
@@ -295,16 +364,23 @@ void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale
       const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
       const int8_t* wr[kNR];
       for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
+      const int8_t* w0 = w + n0 * K;
       for (int64_t p = 0; p < panels(mc); p += 2) {
         __m512i acc[2 * kNR];
         const int np = panels(mc) - p >= 2 ? 2 : 1;
-        if (np == 2) tile_s8<2>(pk + p * G * 64, G, K, wr, acc);
-        else tile_s8<1>(pk + p * G * 64, G, K, wr, acc);
+        const uint8_t* a = pk + p * G * 64;
+        if (nr == kNR) {
+          if (np == 2) tile_s8<2, true>(a, G, K, w0, wr, acc);
+          else tile_s8<1, true>(a, G, K, w0, wr, acc);
+        } else {
+          if (np == 2) tile_s8<2, false>(a, G, K, w0, wr, acc);
+          else tile_s8<1, false>(a, G, K, w0, wr, acc);
+        }
         __m512 v[2 * kNR];
         for (int q = 0; q < np; ++q)
           for (int j = 0; j < nr; ++j) {
-            const __m512i a = _mm512_sub_epi32(acc[q * kNR + j], _mm512_set1_epi32(128 * wsum[n0 + j]));
-            v[q * kNR + j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(a), _mm512_set1_ps(deq[n0 + j]),
+            const __m512i t = _mm512_sub_epi32(acc[q * kNR + j], _mm512_set1_epi32(128 * wsum[n0 + j]));
+            v[q * kNR + j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(t), _mm512_set1_ps(deq[n0 + j]),
                                              _mm512_set1_ps(bias ? bias[n0 + j] : 0.0f));
           }
         store_tile(v, np, nr, p * kP, mc, n0, sc);
@@ -315,9 +391,36 @@ void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale
 
 // --- c = a·b (attention P·V), vector over the output columns ---------------------------
 
+namespace {
+// MR rows × 4 vectors (64 columns) of c, accumulated over K in registers.
+template <int MR>
+void nn_tile(const float* a, int64_t lda, const float* b, int64_t ldb, int64_t K, const __mmask16* mk, float* c,
+             int64_t ldc, int mr) {
+  __m512 acc[MR * 4];
+#pragma GCC unroll 24
+  for (int i = 0; i < MR * 4; ++i) acc[i] = _mm512_setzero_ps();
+  for (int64_t k = 0; k < K; ++k) {
+    const float* br = b + k * ldb;
+    const __m512 b0 = _mm512_maskz_loadu_ps(mk[0], br), b1 = _mm512_maskz_loadu_ps(mk[1], br + 16);
+    const __m512 b2 = _mm512_maskz_loadu_ps(mk[2], br + 32), b3 = _mm512_maskz_loadu_ps(mk[3], br + 48);
+#pragma GCC unroll 6
+    for (int i = 0; i < MR; ++i) {
+      const __m512 av = _mm512_set1_ps(a[(i < mr ? i : 0) * lda + k]);
+      acc[4 * i] = _mm512_fmadd_ps(av, b0, acc[4 * i]);
+      acc[4 * i + 1] = _mm512_fmadd_ps(av, b1, acc[4 * i + 1]);
+      acc[4 * i + 2] = _mm512_fmadd_ps(av, b2, acc[4 * i + 2]);
+      acc[4 * i + 3] = _mm512_fmadd_ps(av, b3, acc[4 * i + 3]);
+    }
+  }
+  for (int i = 0; i < mr; ++i)
+    for (int v = 0; v < 4; ++v)
+      if (mk[v]) _mm512_mask_storeu_ps(c + i * ldc + v * 16, mk[v], acc[4 * i + v]);
+}
+}  // namespace
+
 void gemm_nn_f32(const float* a, int64_t M, int64_t K, int64_t lda, const float* b, int64_t ldb, int64_t N, float* c,
                  int64_t ldc) {
-  constexpr int MR = 6;
+  constexpr int MR = 4;
   for (int64_t n0 = 0; n0 < N; n0 += 64) {
     const int64_t nn = N - n0 < 64 ? N - n0 : 64;
     __mmask16 mk[4];
@@ -327,24 +430,7 @@ void gemm_nn_f32(const float* a, int64_t M, int64_t K, int64_t lda, const float*
     }
     for (int64_t m0 = 0; m0 < M; m0 += MR) {
       const int mr = M - m0 < MR ? static_cast<int>(M - m0) : MR;
-      __m512 acc[MR][4];
-      for (int i = 0; i < MR; ++i)
-        for (int v = 0; v < 4; ++v) acc[i][v] = _mm512_setzero_ps();
-      const float* ar[MR];
-      for (int i = 0; i < MR; ++i) ar[i] = a + (m0 + (i < mr ? i : mr - 1)) * lda;
-      for (int64_t k = 0; k < K; ++k) {
-        const float* br = b + k * ldb + n0;
-        __m512 bv[4];
-        for (int v = 0; v < 4; ++v) bv[v] = _mm512_maskz_loadu_ps(mk[v], br + v * 16);
-#pragma GCC unroll 6
-        for (int i = 0; i < MR; ++i) {
-          const __m512 av = _mm512_set1_ps(ar[i][k]);
-          for (int v = 0; v < 4; ++v) acc[i][v] = _mm512_fmadd_ps(av, bv[v], acc[i][v]);
-        }
-      }
-      for (int i = 0; i < mr; ++i)
-        for (int v = 0; v < 4; ++v)
-          if (mk[v]) _mm512_mask_storeu_ps(c + (m0 + i) * ldc + n0 + v * 16, mk[v], acc[i][v]);
+      nn_tile<MR>(a + m0 * lda, lda, b + n0, ldb, K, mk, c + m0 * ldc + n0, ldc, mr);
     }
   }
 }
