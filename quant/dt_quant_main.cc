@@ -2,19 +2,22 @@
 //   dt-quant --precision {fp32,bf16,int8} [--calib N | --calib-files A.safetensors,B...]
 //            [--calib-method minmax|percentile|mse] [--percentile P] [--calib-seed S]
 //            [--override NAME_GLOB=PRECISION ...] [--rig RIG.json] [--threads N]
-//            [--preset tiny|ecu|paper] [--map NAMES.txt] in.safetensors -o model.dtm
+//            [--preset tiny|ecu|paper] [--map NAMES.txt] [--no-decoder] in.safetensors -o model.dtm
 // int8 calibrates activation scales by running the fp32 model over N synthetic frames
 // (render_synthetic_frames, seeds S, S+1, …; default 8 frames from seed 1000) or over
-// frame files. Rules and formats: docs/quantization.md.
+// frame files. The decoder's weights (full mode, issue 3) stay fp32: its kernels read fp32
+// only; --no-decoder leaves them out (a tokenizer-only model). Rules: docs/quantization.md.
 #include <cstdio>
 #include <cstring>
 #include <memory>
+#include <set>
 #include <sstream>
 #include <string>
 
 #include "firmware/rig_file.h"
 #include "quant/convert.h"
 #include "quant/quantize.h"
+#include "quant/seeded_init.h"
 #include "tools/common/thread_pool.h"
 
 using namespace dtrt;
@@ -25,7 +28,7 @@ int usage() {
                "usage: dt-quant --precision fp32|bf16|int8 [--calib N | --calib-files A,B,...]\n"
                "                [--calib-method minmax|percentile|mse] [--percentile P] [--calib-seed S]\n"
                "                [--override NAME_GLOB=PRECISION ...] [--rig RIG.json] [--threads N]\n"
-               "                [--preset tiny|ecu|paper] [--map NAMES.txt] in.safetensors -o model.dtm\n");
+               "                [--preset tiny|ecu|paper] [--map NAMES.txt] [--no-decoder] in.safetensors -o model.dtm\n");
   return 2;
 }
 int fail(const Status& st) {
@@ -38,6 +41,7 @@ int main(int argc, char** argv) {
   std::string precision = "fp32", preset, map_path, in, out, rig_path = "firmware/rigs/nuscenes6.json";
   std::string calib_files, method_name = "mse";
   int calib_n = 8, threads = 2;
+  bool no_decoder = false;
   uint64_t calib_seed = 1000;
   double percentile = 99.99;
   std::vector<PrecisionOverride> overrides;
@@ -56,6 +60,7 @@ int main(int argc, char** argv) {
       else if (a == "--calib-method") { if (!next()) return usage(); method_name = v; }
       else if (a == "--percentile") { if (!next()) return usage(); percentile = std::stod(v); }
       else if (a == "--threads") { if (!next()) return usage(); threads = std::stoi(v); }
+      else if (a == "--no-decoder") no_decoder = true;
       else if (a == "--override") {
         if (!next()) return usage();
         PrecisionOverride o;
@@ -96,6 +101,14 @@ int main(int argc, char** argv) {
   ConvertReport report;
   if (!(s = convert_fp32(st, cfg, names, &tensors, &report)).ok()) return fail(s);
   for (const std::string& n : report.ignored) std::fprintf(stderr, "dt-quant: note: ignoring unused tensor '%s'\n", n.c_str());
+  if (no_decoder) {
+    std::set<std::string> dec;
+    for (const NamedTensor& d : list_decoder_weights(cfg)) dec.insert(d.name);
+    std::vector<ModelTensor> kept;
+    for (ModelTensor& t : tensors)
+      if (!dec.count(t.name)) kept.push_back(std::move(t));
+    tensors.swap(kept);
+  }
 
   const std::map<std::string, DType> plan = precision_plan(cfg, base, overrides);
   for (const PrecisionOverride& o : overrides) {

@@ -36,6 +36,9 @@ work=$(mktemp -d); trap 'rm -rf "$log" "$work"' EXIT
 "$build/bin/dt-init" --preset tiny --seed 11 --weights "$work/w.safetensors" &&
   "$build/bin/dt-quant" --precision fp32 "$work/w.safetensors" -o "$work/tiny.dtm" > /dev/null ||
   { echo "could not make the tiny test model"; exit 1; }
+"$build/bin/dt-quant" --precision int8 --calib 2 "$work/w.safetensors" -o "$work/tiny_i8.dtm" > /dev/null &&
+  "$build/bin/dt-quant" --precision bf16 "$work/w.safetensors" -o "$work/tiny_bf16.dtm" > /dev/null ||
+  { echo "could not make the tiny int8/bf16 test models"; exit 1; }
 
 check "unit tests (gtest)"            "$build/bin/dt-unit-tests"
 check "golden tiny vs PyTorch"        tests/golden/run_golden.sh "$build" tiny 7
@@ -45,6 +48,13 @@ check "dt-op vs mmcv semantics"       "$py" tests/ops/test_dt_op.py --dt-op "$bu
 check "dt-op masked_attention vs dense" "$py" tests/ops/test_masked_attention.py --dt-op "$build/bin/dt-op"
 check "PyTorch reference self-test"   "$py" tools/reference/selftest.py
 no_san "no heap calls in the runtime"  "$build/bin/dt-test-no-alloc" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
+no_san "no heap calls, int8, 2 threads" "$build/bin/dt-test-no-alloc" "$work/tiny_i8.dtm" firmware/rigs/nuscenes6.json 2
+no_san "no heap calls, bf16, 2 threads" "$build/bin/dt-test-no-alloc" "$work/tiny_bf16.dtm" firmware/rigs/nuscenes6.json 2
+no_san "no heap calls, fp32, 2 threads" "$build/bin/dt-test-no-alloc" "$work/tiny.dtm" firmware/rigs/nuscenes6.json 2
+check "dt-accuracy tiny int8 (cos 0.999)" "$build/bin/dt-accuracy" --ref "$work/tiny.dtm" --model "$work/tiny_i8.dtm" \
+  --frames 2 --min-cosine 0.999 --min-sqnr 30 --sensitivity 3 --json "$work/acc.json"
+check "dt-accuracy fails on a bad model" sh -c '! "$0" --ref "$1" --model "$2" --frames 1 --min-cosine 0.999999 > /dev/null' \
+  "$build/bin/dt-accuracy" "$work/tiny.dtm" "$work/tiny_i8.dtm"
 no_san "no heap calls in full mode"    "$build/bin/dt-test-no-alloc-full" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
 check "visibility PNG (nuscenes6)"    "$build/bin/dt-vis" --preset ecu --rig firmware/rigs/nuscenes6.json --mask "$work/mask.png"
 check "runtime symbols (nm -u)"       tests/lib/check_runtime_symbols.sh "$build/lib/libdtrt.a"

@@ -1,7 +1,9 @@
 // Counts heap calls made while the runtime inits and runs 10 frames (tests/lib/heap_hooks.h
 // replaces the malloc family and operator new/delete with counting wrappers). Loading the
 // model file and the rig (host work) happens before counting starts.
-//   dt-test-no-alloc MODEL.dtm RIG.json
+//   dt-test-no-alloc MODEL.dtm RIG.json [THREADS]
+// With THREADS > 1 the runtime runs on a tools/common/thread_pool.h pool made before
+// counting starts (the pool's threads are counted too). Any precision: the model file says.
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -9,14 +11,15 @@
 
 #include "firmware/rig_file.h"
 #include "tools/common/host_runtime.h"
+#include "tools/common/thread_pool.h"
 
 #include "tests/lib/heap_hooks.h"
 
 using namespace dtrt;
 
 int main(int argc, char** argv) {
-  if (argc != 3) {
-    std::fprintf(stderr, "usage: dt-test-no-alloc MODEL.dtm RIG.json\n");
+  if (argc != 3 && argc != 4) {
+    std::fprintf(stderr, "usage: dt-test-no-alloc MODEL.dtm RIG.json [THREADS]\n");
     return 2;
   }
   HostModel model;
@@ -27,10 +30,14 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "no-alloc: %s\n", s.message);
     return 1;
   }
-  // Caller-side memory, made before counting: the tokenizer object and the arena.
+  // Caller-side memory, made before counting: the tokenizer object, the pool, the arena.
   static Tokenizer tok;
+  const int threads = argc == 4 ? std::atoi(argv[3]) : 1;
+  ThreadPool pool(threads);
+  TokenizerOptions opts;
+  if (threads > 1) opts.parallel = pool.parallel();
   size_t need = 0;
-  if (!(s = required_arena_bytes(model.file.config, TokenizerOptions(), &need)).ok()) return 1;
+  if (!(s = required_arena_bytes(model.file.config, opts, &need)).ok()) return 1;
   uint8_t* arena = static_cast<uint8_t*>(std::malloc(need));
   std::memset(arena, 0, need);
 
@@ -45,7 +52,7 @@ int main(int argc, char** argv) {
   }
 
   heap_counting(true);
-  s = tok.init(model.file, rig, arena, need, TokenizerOptions());
+  s = tok.init(model.file, rig, arena, need, opts);
   const long init_calls = heap_counting(true);
   long frame_calls = 0;
   for (int f = 0; f < 10 && s.ok(); ++f) {
@@ -58,8 +65,14 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "no-alloc: %s\n", s.message);
     return 1;
   }
-  std::printf("no-alloc: %s preset: heap calls during init %ld, during 10 frames %ld\n", model.file.config.preset,
-              init_calls, frame_calls);
+  int n_i8 = 0, n_bf16 = 0;
+  for (uint32_t i = 0; i < model.file.n_tensors; ++i) {
+    n_i8 += model.file.table[i].dtype == static_cast<uint32_t>(DType::kI8);
+    n_bf16 += model.file.table[i].dtype == static_cast<uint32_t>(DType::kBF16);
+  }
+  std::printf("no-alloc: %s preset (%d int8, %d bf16 tensors), %d thread(s), kernels %s: heap calls during init %ld, "
+              "during 10 frames %ld\n",
+              model.file.config.preset, n_i8, n_bf16, threads, tok.kernel_name(), init_calls, frame_calls);
   std::free(arena);
   return init_calls == 0 && frame_calls == 0 ? 0 : 1;
 }
