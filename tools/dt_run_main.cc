@@ -1,5 +1,6 @@
 // dt-run: runs the tokenizer on an input frame set and writes every stage output.
 //   dt-run --model M.dtm --rig RIG.json --inputs IN.safetensors --out STAGES.safetensors
+//   dt-run --kernels        prints the kernel set that runs here (runtime/kernels/dispatch.h)
 // IN holds `images` [n_cams, 3, H, W]; STAGES holds the tensors of docs/model.md "Stage outputs".
 #include <cstdio>
 #include <cstring>
@@ -7,6 +8,7 @@
 
 #include "firmware/rig_file.h"
 #include "quant/safetensors.h"
+#include "runtime/kernels/dispatch.h"
 #include "tools/common/host_runtime.h"
 
 using namespace dtrt;
@@ -17,6 +19,10 @@ static int fail(const Status& s) {
 }
 
 int main(int argc, char** argv) {
+  if (argc == 2 && std::string(argv[1]) == "--kernels") {  // which kernel set this build and CPU run
+    std::printf("%s (cpu: %s)\n", kern::kernels().name, kern::cpu_features());
+    return 0;
+  }
   std::string model_path, rig_path, in_path, out_path;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i], v = argv[i + 1];

@@ -62,9 +62,9 @@ const KernelSet kScalar = {
 };
 
 const KernelSet* g_active = nullptr;  // constant-initialised: no global constructor
-char g_features[160] = {0};
 
 #if defined(__x86_64__) || defined(__i386__)
+char g_features[160] = {0};
 struct X86Features {
   bool avx2 = false, fma = false, avx512 = false, vnni = false, bf16 = false, amx = false;
 };

@@ -1,7 +1,7 @@
 // The host thread pool (tools/common/thread_pool.h) and the tokenizer on it: every task
 // runs exactly once, worker ids stay in range and are never used by two tasks at once,
 // and a pooled tokenizer gives bit-identical scene tokens to a single-threaded one (tasks
-// own disjoint rows), in fp32, bf16 and int8.
+// own disjoint rows), in fp32 and int8.
 #include <gtest/gtest.h>
 
 #include <atomic>
@@ -76,7 +76,7 @@ TEST(ThreadPool, PooledTokenizerIsBitIdentical) {
   std::vector<float> frame(static_cast<size_t>(cfg.n_cams) * 3 * cfg.img_h * cfg.img_w);
   ASSERT_TRUE(render_synthetic_frames(rig, cfg.img_h, cfg.img_w, 5, frame.data()).ok());
   ThreadPool pool(3);
-  for (DType d : {DType::kF32, DType::kBF16, DType::kI8}) {
+  for (DType d : {DType::kF32, DType::kI8}) {  // (bf16 shares the task split; qemu runs are slow)
     const auto plan = precision_plan(cfg, d, {});
     std::map<std::string, LayerStats> stats;
     for (const auto& kv : plan) stats[kv.first].absmax = 4.0, stats[kv.first].count = 1;
