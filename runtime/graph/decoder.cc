@@ -113,6 +113,7 @@ size_t Decoder::persistent_layout(size_t* off) const {
       decoder_tiles_bytes(c, opts_.attn_tile),               // tile schedule
       3 * 9 * 3 * sizeof(float), 1 * 9 * 1 * sizeof(float),  // packed refine convs: rgb, depth,
       kSemClasses * 9 * kSemClasses * sizeof(float),         // sem
+      kern::linear_pack_bytes(4 * static_cast<int64_t>(D)),  // Linear pack scratch (largest K: fc2)
   };
   size_t total = 0;
   for (size_t i = 0; i < sizeof sizes / sizeof sizes[0]; ++i) {
@@ -185,7 +186,7 @@ Status Decoder::init(const ModelFile& model, const Rig& rig, uint8_t* arena, siz
   if (p == nullptr || !arena_.reserve_planned(planned_bytes()))
     return make_status(StatusCode::kArenaTooSmall, "arena is %zu bytes, the decoder needs %zu", arena_bytes, need);
   mem_.bind(arena_.planned_base());
-  DTRT_RETURN_IF_ERROR(init_common(model, rig, p));
+  DTRT_RETURN_IF_ERROR(init_common(rig, p));
   arena_.arm_canaries();
   ready_ = true;
   return Status::Ok();
@@ -209,17 +210,20 @@ Status Decoder::init_shared(const ModelFile& model, const Rig& rig, uint8_t* pla
   if (p == nullptr)
     return make_status(StatusCode::kArenaTooSmall, "decoder persistent arena is %zu bytes, it needs %zu", arena_bytes, need);
   mem_.bind(planned);
-  DTRT_RETURN_IF_ERROR(init_common(model, rig, p));
+  DTRT_RETURN_IF_ERROR(init_common(rig, p));
   arena_.arm_canaries();
   ready_ = true;
   return Status::Ok();
 }
 
-Status Decoder::init_common(const ModelFile& model, const Rig& rig, uint8_t* p) {
-  (void)model;
+Status Decoder::init_common(const Rig& rig, uint8_t* p) {
+  if (opts_.kernels != nullptr && !kern::select_kernels(opts_.kernels))
+    return make_status(StatusCode::kUnsupported, "kernel set '%s' is not available on this build and CPU",
+                       opts_.kernels);
+  ks_ = &kern::kernels();
   const ModelConfig& c = cfg_;
   const int64_t D = c.dec_dim, R = kRayHidden;
-  size_t off[8];
+  size_t off[9];
   persistent_layout(off);
   scene_in_ = reinterpret_cast<float*>(p + off[0]);
   rays_ = reinterpret_cast<float*>(p + off[1]);
@@ -227,6 +231,7 @@ Status Decoder::init_common(const ModelFile& model, const Rig& rig, uint8_t* p) 
   view_init_ = reinterpret_cast<float*>(p + off[3]);
   tiles_mem_ = p + off[4];
   for (int h = 0; h < 3; ++h) refine_packed_[h] = reinterpret_cast<float*>(p + off[5 + h]);
+  pack_ = p + off[8];
   std::memset(scene_in_, 0, kTokGrid * kTokGrid * c.c_tok * sizeof(float));
   mem_.set_external(in_scene_, scene_in_);
   mem_.set_external(in_view_, view_init_);
@@ -252,6 +257,11 @@ Status Decoder::init_common(const ModelFile& model, const Rig& rig, uint8_t* p) 
   const ViewHeadW* hw[3] = {&w_.rgb, &w_.depth, &w_.sem};
   for (int h = 0; h < 3; ++h) ref::pack_conv_weight(hw[h]->refine.w, kHeadCh[h], kHeadCh[h], 3, 3, refine_packed_[h]);
   return Status::Ok();
+}
+
+void Decoder::linear(const LinearW& l, const float* x, int64_t M, int64_t K, int64_t ldx, int64_t N, float* y,
+                     int64_t ldy) const {
+  ks_->linear_f32(x, M, K, ldx, l.w, K, l.b, N, y, ldy, kern::Act::kNone, pack_);
 }
 
 TensorView Decoder::scene_input() const { return mem_.view(in_scene_); }
@@ -317,7 +327,7 @@ void Decoder::exec_block(const Node& n) {
   for (int64_t r = 0; r < T; r += kRows) {
     const int64_t m = T - r < kRows ? T - r : kRows;
     ref::layernorm_f32(x + r * D, m, D, bw.norm1.g, bw.norm1.b, kLnEps, ln);
-    ref::linear_f32(ln, m, D, D, bw.qkv.w, bw.qkv.b, 3 * D, qkv + r * 3 * D, 3 * D);
+    linear(bw.qkv, ln, m, D, D, 3 * D, qkv + r * 3 * D, 3 * D);
   }
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
   const ref::MaskTiles tiles = tiles_.mask_tiles();
@@ -326,14 +336,14 @@ void Decoder::exec_block(const Node& n) {
     ref::masked_attention_tiled_f32(base, 3 * D, base + D, 3 * D, base + 2 * D, 3 * D, hd, scale, tiles, 0,
                                     tiles.n_qt, attn, ao + h * hd, D);
   }
-  ref::linear_f32(ao, T, D, D, bw.proj.w, bw.proj.b, D, y, D);
+  linear(bw.proj, ao, T, D, D, D, y, D);
   ref::add_f32(y, x, y, T * D);
   for (int64_t r = 0; r < T; r += kRows) {
     const int64_t m = T - r < kRows ? T - r : kRows;
     ref::layernorm_f32(y + r * D, m, D, bw.norm2.g, bw.norm2.b, kLnEps, ln);
-    ref::linear_f32(ln, m, D, D, bw.fc1.w, bw.fc1.b, mlp, hid, mlp);
+    linear(bw.fc1, ln, m, D, D, mlp, hid, mlp);
     ref::gelu_f32(hid, m * mlp);
-    ref::linear_f32(hid, m, mlp, mlp, bw.fc2.w, bw.fc2.b, D, tmp, D);
+    linear(bw.fc2, hid, m, mlp, mlp, D, tmp, D);
     ref::add_f32(y + r * D, tmp, y + r * D, m * D);
   }
 }
@@ -369,7 +379,7 @@ void Decoder::exec_occ_head(const Node& n) {
   for (int64_t r = 0; r < kSceneTokens; r += kRows) {
     const int64_t m = kSceneTokens - r < kRows ? kSceneTokens - r : kRows;
     ref::layernorm_f32(tok + r * D, m, D, w_.occ_norm.g, w_.occ_norm.b, kLnEps, ln);
-    ref::linear_f32(ln, m, D, D, w_.occ_proj.w, w_.occ_proj.b, E, e, E);
+    linear(w_.occ_proj, ln, m, D, D, E, e, E);
     for (int64_t i = 0; i < m; ++i) {  // unpatchify token r+i into its p×p cells
       const int64_t ti = (r + i) / kTokGrid, tj = (r + i) % kTokGrid;
       for (int64_t dy = 0; dy < p; ++dy)
@@ -378,7 +388,7 @@ void Decoder::exec_occ_head(const Node& n) {
     }
   }
   heads::depthwise_conv3x3_nhwc_f32(plane, Hb, Wb, Co, w_.occ_dw.w, w_.occ_dw.b, dw);
-  ref::linear_f32(dw, N, Co, Co, w_.occ_pw.w, w_.occ_pw.b, Co, plane, Co);  // [Co, Co, 1, 1] is a Linear
+  linear(w_.occ_pw, dw, N, Co, Co, Co, plane, Co);  // [Co, Co, 1, 1] is a Linear
   ref::gelu_f32(plane, N * Co);
   for (int64_t cell = 0; cell < N; ++cell) {
     const float* pc = plane + cell * Co;
@@ -407,7 +417,7 @@ void Decoder::exec_view_head(const Node& n) {
   for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
     const float* v = vt + static_cast<int64_t>(cam) * np_ * D;
     float* out = f(n.out[0]) + static_cast<int64_t>(cam) * HW * Ch;
-    ref::linear_f32(v, np_, D, D, hw.proj.w, hw.proj.b, E, rows, E);
+    linear(hw.proj, v, np_, D, D, E, rows, E);
     heads::unpatchify_f32(rows, hp, wp, kViewPatch, Ch, u);
     std::memcpy(g, u, static_cast<size_t>(HW * Ch) * sizeof(float));
     ref::gelu_f32(g, HW * Ch);

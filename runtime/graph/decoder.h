@@ -26,11 +26,15 @@
 #include "runtime/graph/decoder_tiles.h"
 #include "runtime/graph/decoder_weights.h"
 #include "runtime/graph/graph_memory.h"
+#include "runtime/kernels/dispatch.h"
 
 namespace dtrt {
 
 struct DecoderOptions {
   int32_t attn_tile = 64;  // tokens per attention tile (queries and keys), 1 … 1024
+  // Kernel set for the Linears ("auto", "scalar", "avx2", …; runtime/kernels/dispatch.h);
+  // null: the one already active. The attention and head kernels are the scalar references.
+  const char* kernels = nullptr;
 };
 
 class Decoder {
@@ -87,9 +91,12 @@ class Decoder {
   int add_node(Op op, int in, int out0, size_t scratch_floats, int index);
   Status build_graph();
   size_t persistent_layout(size_t* offsets) const;
-  Status init_common(const ModelFile& model, const Rig& rig, uint8_t* persistent);
+  Status init_common(const Rig& rig, uint8_t* persistent);
 
   float* f(int buffer) const { return mem_.f32(buffer); }
+  // y[M, N] = x[M, K] · Wᵀ + b with the active kernel set (fp32 weights).
+  void linear(const LinearW& l, const float* x, int64_t M, int64_t K, int64_t ldx, int64_t N, float* y,
+              int64_t ldy) const;
   void exec_embed(const Node& n);
   void exec_block(const Node& n);
   void exec_final_norm(const Node& n);
@@ -116,6 +123,8 @@ class Decoder {
   float* view_init_ = nullptr;   // [Nv][D] view tokens before block 0
   float* refine_packed_[3] = {};  // rgb, depth, sem 3×3 convs packed [Ch][3][3][Ch]
   uint8_t* tiles_mem_ = nullptr;
+  void* pack_ = nullptr;         // packed-input scratch of the Linear kernels
+  const kern::KernelSet* ks_ = nullptr;
   DecoderTiles tiles_{};
 };
 
