@@ -155,6 +155,17 @@ demo: deps
 cross: deps
 	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all
 
+# Real camera drivers in Debian's kernel under qemu-system-x86_64 (no KVM needed):
+# six vivid streams through the V4L2 source (tests/vivid), vimc through libcamera (tests/camera).
+.PHONY: test-vivid test-vimc
+test-vivid: deps
+	@$(MAKE) --no-print-directory all
+	@tests/vivid/run_vivid.sh $(BUILD)
+
+test-vimc: deps
+	@$(MAKE) --no-print-directory all
+	@tests/camera/run_vimc.sh $(BUILD)
+
 test-aarch64: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all

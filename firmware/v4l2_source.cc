@@ -118,9 +118,9 @@ Status V4l2Source::open() {
   }
 
   // What the device offers.
-  uint32_t offered[64];
+  uint32_t offered[256];  // vivid alone offers 83
   int n_offered = 0;
-  for (uint32_t i = 0; i < 64; ++i) {
+  for (uint32_t i = 0; i < 256; ++i) {
     v4l2_fmtdesc d;
     std::memset(&d, 0, sizeof d);
     d.index = i;
@@ -128,8 +128,10 @@ Status V4l2Source::open() {
     if (xioctl(VIDIOC_ENUM_FMT, &d) < 0) break;
     offered[n_offered++] = d.pixelformat;
   }
-  const uint32_t preference[] = {V4L2_PIX_FMT_YUYV,  V4L2_PIX_FMT_UYVY,  V4L2_PIX_FMT_NV12,
-                                 V4L2_PIX_FMT_NV12M, V4L2_PIX_FMT_RGB24, V4L2_PIX_FMT_BGR24};
+  // On the multi-planar API the two-plane NV12M comes before NV12 in one plane.
+  const uint32_t nv_a = mplane_ ? V4L2_PIX_FMT_NV12M : V4L2_PIX_FMT_NV12;
+  const uint32_t nv_b = mplane_ ? V4L2_PIX_FMT_NV12 : V4L2_PIX_FMT_NV12M;
+  const uint32_t preference[] = {V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_UYVY, nv_a, nv_b, V4L2_PIX_FMT_RGB24, V4L2_PIX_FMT_BGR24};
   uint32_t chosen = 0;
   for (uint32_t want : preference) {
     PixelFormat f = PixelFormat::kYUYV;

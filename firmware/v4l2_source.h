@@ -4,7 +4,8 @@
 //
 //   open()   VIDIOC_QUERYCAP (capture + streaming), VIDIOC_ENUM_FMT, VIDIOC_S_FMT with the
 //            asked format (or the first the device offers of YUYV, UYVY, NV12, RGB24,
-//            BGR24) and size (the driver may adjust it; the layout is what it returns),
+//            BGR24; NV12 is V4L2's NV12M, two memory planes, first on the multi-planar
+//            API, then NV12 in one plane) and size (the driver may adjust it; the layout is what it returns),
 //            VIDIOC_S_PARM for fps=, the YUV matrix from the format's ycbcr_enc and
 //            quantization, VIDIOC_REQBUFS + VIDIOC_QUERYBUF + mmap of every plane.
 //   start()  VIDIOC_QBUF every buffer, VIDIOC_STREAMON.

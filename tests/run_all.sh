@@ -61,6 +61,9 @@ check "runtime symbols (nm -u)"       tests/lib/check_runtime_symbols.sh "$build
 check "runtime symbols check can fail" tests/lib/check_runtime_symbols.sh --selftest
 check "bad inputs give clear errors"  "$py" tests/bad_inputs/test_bad_inputs.py "$build"
 no_san "soak: 100 frames, RSS, heap, bits" "$build/bin/dt-soak" "$work/tiny.dtm" firmware/rigs/nuscenes6.json 100
+check "preprocessing vs OpenCV (1/255)"  "$py" tests/camera/test_preprocess_opencv.py "$build"
+check "drivetok cameras: faults, sinks" "$py" tests/camera/test_drivetok.py "$build"
+plain_only "V4L2: six vivid streams in a VM" tests/vivid/run_vivid.sh "$build"
 plain_only "warning-clean with clang -Werror" make --no-print-directory -s CXX=clang++ BUILD="$build/clang" \
   EXTRA_WARN=-Werror "$build/clang/lib/libdtrt.a" "$build/clang/lib/libdthost.a"
 
