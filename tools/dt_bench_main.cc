@@ -76,6 +76,22 @@ __attribute__((target("avx512f,avx512bw,avx512vnni"))) double vnni_loop(int64_t 
   _mm512_store_si512(o, s);
   return static_cast<double>(o[0] + o[15]);
 }
+__attribute__((target("avx512f,avx512bf16"))) double bf16_loop(int64_t iters) {
+  __m512 acc[24];
+#pragma GCC unroll 24
+  for (int i = 0; i < 24; ++i) acc[i] = _mm512_set1_ps(static_cast<float>(i));
+  const __m512bh a = (__m512bh)_mm512_set1_epi32(0x3f803f80), b = (__m512bh)_mm512_set1_epi32(0x3c003c00);
+  for (int64_t it = 0; it < iters; ++it) {
+#pragma GCC unroll 24
+    for (int i = 0; i < 24; ++i) acc[i] = _mm512_dpbf16_ps(acc[i], a, b);
+  }
+  __m512 s = acc[0];
+#pragma GCC unroll 24
+  for (int i = 1; i < 24; ++i) s = _mm512_add_ps(s, acc[i]);
+  alignas(64) float o[16];
+  _mm512_store_ps(o, s);
+  return static_cast<double>(o[0] + o[15]);
+}
 bool have_avx512() { return std::strstr(kern::cpu_features(), "avx512vnni") != nullptr; }
 #endif
 
@@ -196,17 +212,19 @@ int main(int argc, char** argv) {
   std::printf("dt-bench: %s (%s preset), %d thread(s), kernels %s, cpu: %s\n", model_path.c_str(), cfg.preset, threads,
               ks.name, kern::cpu_features());
 
-  double fma_peak = 0, vnni_peak = 0, fma_peak1 = 0, vnni_peak1 = 0;
+  double fma_peak = 0, vnni_peak = 0, fma_peak1 = 0, vnni_peak1 = 0, bf16_peak1 = 0;
 #if defined(__x86_64__)
   if (have_avx512()) {
     fma_peak = peak(fma_loop, 24 * 16 * 2, threads);
     vnni_peak = peak(vnni_loop, 24 * 64 * 2, threads);
     fma_peak1 = peak(fma_loop, 24 * 16 * 2, 1);
     vnni_peak1 = peak(vnni_loop, 24 * 64 * 2, 1);
+    bf16_peak1 = peak(bf16_loop, 24 * 32 * 2, 1);
   }
 #endif
-  std::printf("measured peak: fp32 FMA %.1f GFLOP/s (1 thread %.1f), int8 VNNI %.1f GOP/s (1 thread %.1f)\n",
-              fma_peak / 1e9, fma_peak1 / 1e9, vnni_peak / 1e9, vnni_peak1 / 1e9);
+  std::printf("measured peak: fp32 FMA %.1f GFLOP/s (1 thread %.1f), int8 VNNI %.1f GOP/s (1 thread %.1f), "
+              "bf16 dot 1 thread %.1f GFLOP/s\n",
+              fma_peak / 1e9, fma_peak1 / 1e9, vnni_peak / 1e9, vnni_peak1 / 1e9, bf16_peak1 / 1e9);
 
   // --- The tokenizer, per stage ----------------------------------------------------------
   Timer timer;
@@ -404,8 +422,9 @@ int main(int argc, char** argv) {
     if (!f) return 1;
     std::fprintf(f, "{\n \"model\": \"%s\", \"preset\": \"%s\", \"threads\": %d, \"kernels\": \"%s\", \"cpu\": \"%s\",\n",
                  model_path.c_str(), cfg.preset, threads, ks.name, kern::cpu_features());
-    std::fprintf(f, " \"peak\": {\"fma_gflops\": %.2f, \"fma_gflops_1t\": %.2f, \"vnni_gops\": %.2f, \"vnni_gops_1t\": %.2f},\n",
-                 fma_peak / 1e9, fma_peak1 / 1e9, vnni_peak / 1e9, vnni_peak1 / 1e9);
+    std::fprintf(f, " \"peak\": {\"fma_gflops\": %.2f, \"fma_gflops_1t\": %.2f, \"vnni_gops\": %.2f, \"vnni_gops_1t\": %.2f, "
+                    "\"bf16_gflops_1t\": %.2f},\n",
+                 fma_peak / 1e9, fma_peak1 / 1e9, vnni_peak / 1e9, vnni_peak1 / 1e9, bf16_peak1 / 1e9);
     std::fprintf(f, " \"frame_s\": %.5f, \"frame_gops\": %.2f,\n \"stages\": {", frame, 2 * total_macs / frame / 1e9);
     for (size_t i = 0; i < kinds.size(); ++i)
       std::fprintf(f, "%s\n  \"%s\": {\"s\": %.5f, \"gops\": %.2f}", i ? "," : "", kinds[i].c_str(), kind_s[kinds[i]],

@@ -4,7 +4,8 @@
 // tolerance of tests/unit/gemm_simd_test.cc.
 //
 // Scheme (runtime/kernels/quant_types.h): the input x is packed per 64-row chunk into
-// panels of 16 rows (fp32 [K][16], bf16 [K/2][16][2], int8 [K/4][16][4] as u8 = q + 128);
+// panels of 16 rows (fp32 [K][16], int8 [K/4][16][4] as u8 = q + 128; the bf16 Linear uses
+// the fp32 panel of bf16-rounded inputs and widened weights, see linear_bf16);
 // the weights stay row-major as the model file stores them and are BROADCAST, 1, 2 or 4
 // consecutive values of one output row at a time. A register tile is 2 panels (32 rows) ×
 // 12 output channels = 24 zmm accumulators, whose lanes are rows: the epilogue (bias,
@@ -61,7 +62,11 @@ inline void transpose16(__m512* r) {
 }
 
 // fp32 panel [K][16]: 16×16 blocks loaded row-wise and transposed in registers.
-void pack_f32(const float* x, int64_t mc, int64_t K, int64_t ldx, float* pk) {
+inline __m512 round_bf16(__m512 v) {  // fp32 → nearest-even bf16 → fp32 (vcvtneps2bf16)
+  return _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_cvtepu16_epi32((__m256i)_mm512_cvtneps_pbh(v)), 16));
+}
+
+void pack_f32(const float* x, int64_t mc, int64_t K, int64_t ldx, float* pk, bool to_bf16 = false) {
   for (int64_t p = 0; p < panels(mc); ++p) {
     float* dst = pk + p * K * kP;
     const int64_t rows = mc - p * kP < kP ? mc - p * kP : kP;
@@ -71,6 +76,8 @@ void pack_f32(const float* x, int64_t mc, int64_t K, int64_t ldx, float* pk) {
       const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
       __m512 r[16];
       for (int i = 0; i < 16; ++i) r[i] = i < rows ? _mm512_maskz_loadu_ps(mk, src + i * ldx + k0) : _mm512_setzero_ps();
+      if (to_bf16)
+        for (int i = 0; i < 16; ++i) r[i] = round_bf16(r[i]);
       transpose16(r);
       const int64_t n = left < 16 ? left : 16;
       for (int64_t j = 0; j < n; ++j) _mm512_store_ps(dst + (k0 + j) * kP, r[j]);
@@ -107,32 +114,6 @@ void pack_s8(const float* x, int64_t mc, int64_t K, int64_t ldx, float inv_scale
         alignas(16) int32_t w4[4];
         _mm_store_si128(reinterpret_cast<__m128i*>(w4), q);
         for (int64_t t = 0; t < groups; ++t) std::memcpy(dst + (k / 4 + t) * 64 + r * 4, &w4[t], 4);
-      }
-    }
-  }
-}
-
-// bf16 panel [K2/2][16][2].
-void pack_bf16(const float* x, int64_t mc, int64_t K, int64_t ldx, uint16_t* pk) {
-  const int64_t K2 = (K + 1) / 2 * 2, G = K2 / 2;
-  for (int64_t p = 0; p < panels(mc); ++p) {
-    uint16_t* dst = pk + p * G * 32;
-    for (int64_t r = 0; r < kP; ++r) {
-      const int64_t m = p * kP + r;
-      if (m >= mc) {
-        for (int64_t g = 0; g < G; ++g) std::memset(dst + g * 32 + r * 2, 0, 4);
-        continue;
-      }
-      const float* xr = x + m * ldx;
-      for (int64_t k = 0; k < K2; k += 16) {
-        const int64_t left = K - k;
-        const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff)
-                                        : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
-        const __m256bh h = _mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(mk, xr + k));
-        alignas(32) int32_t w8[8];
-        std::memcpy(w8, &h, 32);
-        const int64_t groups = (K2 - k) / 2 < 8 ? (K2 - k) / 2 : 8;
-        for (int64_t t = 0; t < groups; ++t) std::memcpy(dst + (k / 2 + t) * 32 + r * 2, &w8[t], 4);
       }
     }
   }
@@ -231,73 +212,38 @@ void linear_f32(const float* x, int64_t M, int64_t K, int64_t ldx, const float* 
   (void)st;
 }
 
-// --- bf16 ------------------------------------------------------------------------------
+// --- bf16 ---------------------------------------------------------------------------
 
-namespace {
-inline int32_t load_pair(const uint16_t* row, int64_t g, int64_t K) {
-  int32_t v = 0;
-  if (2 * g + 1 < K) std::memcpy(&v, row + 2 * g, 4);
-  else std::memcpy(&v, row + 2 * g, 2);  // odd K: the missing weight is 0
-  return v;
-}
-
-template <int NP, bool kStrided>
-void tile_bf16(const uint16_t* pk, int64_t G, int64_t K, const uint16_t* w0, const uint16_t* const* wr, __m512* out) {
-  __m512 c[NP * kNR];
-  for (int i = 0; i < NP * kNR; ++i) c[i] = _mm512_setzero_ps();
-  const uint16_t* a0 = pk;
-  const uint16_t* a1 = pk + G * 32;
-  const uint16_t* rb[3] = {w0, w0 + 4 * K, w0 + 8 * K};
-  const int64_t Gfull = K / 2;
-  for (int64_t g = 0; g < Gfull; ++g) {
-    const __m512bh x0 = (__m512bh)(_mm512_load_si512(a0 + g * 32));
-    const __m512bh x1 = NP == 2 ? (__m512bh)(_mm512_load_si512(a1 + g * 32)) : x0;
-#pragma GCC unroll 12
-    for (int j = 0; j < kNR; ++j) {
-      int32_t pr;
-      std::memcpy(&pr, (kStrided ? rb[j / 4] + (j % 4) * K : wr[j]) + 2 * g, 4);
-      const __m512bh b = (__m512bh)(_mm512_set1_epi32(pr));
-      c[j] = _mm512_dpbf16_ps(c[j], x0, b);
-      if (NP == 2) c[kNR + j] = _mm512_dpbf16_ps(c[kNR + j], x1, b);
-    }
-  }
-  for (int64_t g = Gfull; g < G; ++g) {  // odd K: the last pair has one weight
-    const __m512bh x0 = (__m512bh)(_mm512_load_si512(a0 + g * 32));
-    const __m512bh x1 = NP == 2 ? (__m512bh)(_mm512_load_si512(a1 + g * 32)) : x0;
-    for (int j = 0; j < kNR; ++j) {
-      const __m512bh b = (__m512bh)(_mm512_set1_epi32(load_pair(kStrided ? rb[j / 4] + (j % 4) * K : wr[j], g, K)));
-      c[j] = _mm512_dpbf16_ps(c[j], x0, b);
-      if (NP == 2) c[kNR + j] = _mm512_dpbf16_ps(c[kNR + j], x1, b);
-    }
-  }
-  for (int i = 0; i < NP * kNR; ++i) out[i] = c[i];
-}
-}  // namespace
-
+// bf16: vdpbf16ps retires at half the rate of fp32 FMA on the machines measured here
+// (docs/performance.md), so the bf16 Linear rounds its input to bf16 (vcvtneps2bf16, as
+// the reference), widens each 12-row weight strip to fp32 once per 64-row chunk (exact),
+// and runs the fp32 FMA tile. Same products, fp32 sums: within the float tolerance.
 void linear_bf16(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16_t* w, const float* bias, int64_t N,
                  float* y, int64_t ldy, Act act, void* pack) {
-  uint16_t* pk = static_cast<uint16_t*>(pack);
-  const int64_t G = (K + 1) / 2;
+  float* pk = static_cast<float*>(pack);
+  float* strip = pk + kLinearChunkM * K;  // [kNR][K] widened weights (room for 16 rows in the pack scratch)
   for (int64_t c0 = 0; c0 < M; c0 += kLinearChunkM) {
     const int64_t mc = M - c0 < kLinearChunkM ? M - c0 : kLinearChunkM;
-    pack_bf16(x + c0 * ldx, mc, K, ldx, pk);
+    pack_f32(x + c0 * ldx, mc, K, ldx, pk, true);
     const Store sc{y + c0 * ldy, nullptr, ldy, 0.0f, act};
     for (int64_t n0 = 0; n0 < N; n0 += kNR) {
       const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
-      const uint16_t* wr[kNR];
-      for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
-      const uint16_t* w0 = w + n0 * K;
+      for (int j = 0; j < kNR; ++j) {
+        const uint16_t* src = w + (n0 + (j < nr ? j : nr - 1)) * K;
+        float* dst = strip + j * K;
+        for (int64_t k = 0; k < K; k += 16) {
+          const int64_t left = K - k;
+          const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+          const __m512i h = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(mk, src + k));
+          _mm512_mask_storeu_ps(dst + k, mk, _mm512_castsi512_ps(_mm512_slli_epi32(h, 16)));
+        }
+      }
       for (int64_t p = 0; p < panels(mc); p += 2) {
         __m512 acc[2 * kNR];
         const int np = panels(mc) - p >= 2 ? 2 : 1;
-        const uint16_t* a = pk + p * G * 32;
-        if (nr == kNR) {
-          if (np == 2) tile_bf16<2, true>(a, G, K, w0, wr, acc);
-          else tile_bf16<1, true>(a, G, K, w0, wr, acc);
-        } else {
-          if (np == 2) tile_bf16<2, false>(a, G, K, w0, wr, acc);
-          else tile_bf16<1, false>(a, G, K, w0, wr, acc);
-        }
+        const float* a = pk + p * K * kP;
+        if (np == 2) tile_f32<2, true>(a, K, strip, K, nullptr, acc);
+        else tile_f32<1, true>(a, K, strip, K, nullptr, acc);
         for (int q = 0; q < np; ++q)
           for (int j = 0; j < nr; ++j)
             if (bias) acc[q * kNR + j] = _mm512_add_ps(acc[q * kNR + j], _mm512_set1_ps(bias[n0 + j]));
