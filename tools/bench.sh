@@ -41,7 +41,8 @@ if [ ! -f "$out/$preset.safetensors" ]; then
 fi
 for p in fp32 bf16 int8; do
   [ -f "$out/${preset}_$p.dtm" ] ||
-    "$build/bin/dt-quant" --precision "$p" --calib 8 --threads "$threads" "$out/$preset.safetensors" -o "$out/${preset}_$p.dtm"
+    "$build/bin/dt-quant" --precision "$p" --calib 8 --threads "$threads" --no-decoder "$out/$preset.safetensors" \
+      -o "$out/${preset}_$p.dtm"
 done
 ls -l "$out"/*.dtm | awk '{print $5 " bytes " $9}'
 bench "PyTorch reference peer (fp32, OpenBLAS)" \

@@ -38,6 +38,60 @@ void msda_head(const float* map, int64_t H, int64_t W, int64_t hd, const float* 
     }
   }
 }
+// All L·P taps of one (query, head) at once, 16 lanes at a time: pixel coordinates, the
+// four corners' validity, weights and offsets into the head's map; invalid corners get
+// weight 0 and offset 0 (a safe address). Then one FMA stream over the 4·L·P corners.
+template <int NV>
+void msda_qh_vec(const float* value_h, int64_t hd, int T, const float* loc, const float* aw, const __m512* lw,
+                 const __m512* lh, const __m512i* lstart, __m512* acc, const __mmask16* mk) {
+  alignas(64) int32_t off[4][32];
+  alignas(64) float wt[4][32];
+  const __m512i idx_x = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+  const __m512i idx_y = _mm512_add_epi32(idx_x, _mm512_set1_epi32(1));
+  const __m512 half = _mm512_set1_ps(0.5f), one = _mm512_set1_ps(1.0f), m1 = _mm512_set1_ps(-1.0f);
+  const __m512i hdv = _mm512_set1_epi32(static_cast<int32_t>(hd));
+  for (int g = 0; g < (T + 15) / 16; ++g) {
+    const int left = T - 16 * g;
+    const __mmask16 lane = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+    const __mmask16 lane2 = left >= 8 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << (2 * left)) - 1u);
+    const __mmask16 lane3 = left >= 16 ? static_cast<__mmask16>(0xffff)
+                                       : static_cast<__mmask16>(left > 8 ? (1u << (2 * (left - 8))) - 1u : 0u);
+    const __m512 lo = _mm512_maskz_loadu_ps(lane2, loc + 32 * g), hi = _mm512_maskz_loadu_ps(lane3, loc + 32 * g + 16);
+    const __m512 x = _mm512_permutex2var_ps(lo, idx_x, hi), y = _mm512_permutex2var_ps(lo, idx_y, hi);
+    const __m512 a = _mm512_maskz_loadu_ps(lane, aw + 16 * g);
+    const __m512 W = lw[g], H = lh[g];
+    const __m512 px = _mm512_fmsub_ps(x, W, half), py = _mm512_fmsub_ps(y, H, half);
+    // Same test as the reference, NaN-safe (ordered compares are false for NaN).
+    __mmask16 in = _mm512_cmp_ps_mask(px, m1, _CMP_GT_OQ) & _mm512_cmp_ps_mask(px, W, _CMP_LT_OQ) &
+                   _mm512_cmp_ps_mask(py, m1, _CMP_GT_OQ) & _mm512_cmp_ps_mask(py, H, _CMP_LT_OQ) & lane;
+    const __m512 sx = _mm512_maskz_mov_ps(in, px), sy = _mm512_maskz_mov_ps(in, py);
+    const __m512 fx = _mm512_roundscale_ps(sx, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+    const __m512 fy = _mm512_roundscale_ps(sy, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC);
+    const __m512 ax = _mm512_sub_ps(sx, fx), ay = _mm512_sub_ps(sy, fy);
+    const __m512 bx = _mm512_sub_ps(one, ax), by = _mm512_sub_ps(one, ay);
+    const __m512i ix = _mm512_cvttps_epi32(fx), iy = _mm512_cvttps_epi32(fy);
+    const __m512i Wi = _mm512_cvttps_epi32(W), Hi = _mm512_cvttps_epi32(H);
+    const __m512 wxs[2] = {bx, ax}, wys[2] = {by, ay};
+    for (int c = 0; c < 4; ++c) {
+      const __m512i cx = _mm512_add_epi32(ix, _mm512_set1_epi32(c & 1));
+      const __m512i cy = _mm512_add_epi32(iy, _mm512_set1_epi32(c >> 1));
+      const __mmask16 ok = in & _mm512_cmpge_epi32_mask(cx, _mm512_setzero_si512()) & _mm512_cmplt_epi32_mask(cx, Wi) &
+                           _mm512_cmpge_epi32_mask(cy, _mm512_setzero_si512()) & _mm512_cmplt_epi32_mask(cy, Hi);
+      const __m512 w = _mm512_maskz_mul_ps(ok, a, _mm512_mul_ps(wxs[c & 1], wys[c >> 1]));
+      const __m512i o = _mm512_maskz_mullo_epi32(
+          ok, _mm512_add_epi32(lstart[g], _mm512_add_epi32(_mm512_mullo_epi32(cy, Wi), cx)), hdv);
+      _mm512_store_si512(off[c] + 16 * g, o);
+      _mm512_store_ps(wt[c] + 16 * g, w);
+    }
+  }
+  for (int t = 0; t < T; ++t)
+    for (int c = 0; c < 4; ++c) {
+      const float* v = value_h + off[c][t];
+      const __m512 s = _mm512_set1_ps(wt[c][t]);
+      for (int i = 0; i < NV; ++i) acc[i] = _mm512_fmadd_ps(s, _mm512_maskz_loadu_ps(mk[i], v + 16 * i), acc[i]);
+    }
+}
+
 }  // namespace
 
 void msda_hm_f32(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& lv, int64_t heads, int64_t hd,
@@ -50,6 +104,37 @@ void msda_hm_f32(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& l
     mk[i] = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
   }
   const int64_t C = heads * hd;
+  if (lv.L * P <= 32) {  // the vector path: per-lane level tables for the L·P taps
+    const int T = static_cast<int>(lv.L * P);
+    alignas(64) float tw[32], th[32];
+    alignas(64) int32_t ts[32];
+    for (int t = 0; t < 32; ++t) {
+      const int l = t < T ? static_cast<int>(t / P) : 0;
+      tw[t] = static_cast<float>(lv.hw[2 * l + 1]);
+      th[t] = static_cast<float>(lv.hw[2 * l]);
+      ts[t] = static_cast<int32_t>(lv.start[l]);
+    }
+    const __m512 lw[2] = {_mm512_load_ps(tw), _mm512_load_ps(tw + 16)};
+    const __m512 lh[2] = {_mm512_load_ps(th), _mm512_load_ps(th + 16)};
+    const __m512i ls[2] = {_mm512_load_si512(ts), _mm512_load_si512(ts + 16)};
+    // Head-outer: one head's maps (n_keys·hd floats) stay in cache across the query tile.
+    for (int64_t h = 0; h < heads; ++h)
+      for (int64_t q = 0; q < nq; ++q) {
+        float* o = out + q * C + h * hd;
+        __m512 acc[4];
+        for (int i = 0; i < 4; ++i) acc[i] = accumulate ? _mm512_maskz_loadu_ps(mk[i], o + 16 * i) : _mm512_setzero_ps();
+        const float* map = value_hm + h * n_keys * hd;
+        const int64_t i0 = (q * heads + h) * T;
+        switch (nv) {
+          case 1: msda_qh_vec<1>(map, hd, T, loc + 2 * i0, aw + i0, lw, lh, ls, acc, mk); break;
+          case 2: msda_qh_vec<2>(map, hd, T, loc + 2 * i0, aw + i0, lw, lh, ls, acc, mk); break;
+          case 3: msda_qh_vec<3>(map, hd, T, loc + 2 * i0, aw + i0, lw, lh, ls, acc, mk); break;
+          default: msda_qh_vec<4>(map, hd, T, loc + 2 * i0, aw + i0, lw, lh, ls, acc, mk); break;
+        }
+        for (int i = 0; i < nv; ++i) _mm512_mask_storeu_ps(o + 16 * i, mk[i], acc[i]);
+      }
+    return;
+  }
   for (int64_t q = 0; q < nq; ++q)
     for (int64_t h = 0; h < heads; ++h) {
       float* o = out + q * C + h * hd;
