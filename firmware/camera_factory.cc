@@ -32,8 +32,16 @@ Status make_camera_source(const CameraSpec& spec, const RigCamera& cam, uint32_t
     case CameraSpec::kSynthetic: {
       SyntheticOptions o;
       o.cam = cam;
-      o.width = spec.width ? spec.width : model_w;
-      o.height = spec.height ? spec.height : model_h;
+      if (spec.width) {
+        o.width = spec.width, o.height = spec.height;
+      } else {  // the rig camera's image scaled to just cover the model input (no anisotropic K)
+        const double sx = static_cast<double>(model_w) / cam.width, sy = static_cast<double>(model_h) / cam.height;
+        const double sc = sx > sy ? sx : sy;
+        o.width = static_cast<uint32_t>(cam.width * sc + 0.5), o.height = static_cast<uint32_t>(cam.height * sc + 0.5);
+        if (o.width < model_w) o.width = model_w;
+        if (o.height < model_h) o.height = model_h;
+        o.width += o.width & 1u, o.height += o.height & 1u;  // even, for the YUV formats
+      }
       o.have_format = spec.have_format;
       o.format = spec.format;
       o.fps = spec.fps;

@@ -100,8 +100,9 @@ class CameraSource {
 struct V4l2Syscalls;
 
 // Builds the source for a spec. `cam` is the rig camera it stands for and (model_w,
-// model_h) the model input: the synthetic source renders that camera at that size
-// unless the spec says size=; V4L2 and libcamera ask for the rig camera's image size.
+// model_h) the model input: unless the spec says size=, the synthetic source renders the
+// rig camera's image scaled to just cover the model input (the model input itself when
+// the aspect ratios agree), and V4L2 and libcamera ask for the rig camera's image size.
 // `v4l2` (tests) replaces the V4L2 system calls.
 Status make_camera_source(const CameraSpec& spec, const RigCamera& cam, uint32_t model_w, uint32_t model_h,
                           std::unique_ptr<CameraSource>* out, V4l2Syscalls* v4l2 = nullptr);

@@ -7,7 +7,8 @@ pkgs=(g++ clang make binutils libeigen3-dev libgtest-dev googletest python3-torc
 # Camera tests (tests/camera, tests/vivid): OpenCV as the preprocessing reference, libcamera
 # for the libcamera source, and Debian's kernel under qemu with vivid (and vimc, built from
 # linux-source against linux-headers) plus what makes the VM image.
-pkgs+=(python3-opencv libcamera-dev libcamera-ipa v4l-utils qemu-system-x86 busybox-static cpio kmod)
+pkgs+=(python3-opencv libcamera-dev libcamera-ipa v4l-utils qemu-system-x86 busybox-static cpio kmod
+       linux-headers-amd64 linux-source-6.1 xz-utils)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed' || missing+=("$p")

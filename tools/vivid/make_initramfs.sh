@@ -3,16 +3,17 @@
 # shared libraries they need (from ldd), kernel modules with their dependencies (in load
 # order, from modules.dep), extra files, and an /init script.
 #   tools/vivid/make_initramfs.sh --out FILE.cpio.gz --kernel-dir DIR --init SCRIPT
-#       [--module NAME]... [--ko FILE.ko]... [--bin PROGRAM]... [--file SRC:DST]... [--tree SRC:DST]...
+#       [--module NAME]... [--ko FILE.ko]... [--bin PROGRAM]... [--libs-of ELF]... [--file SRC:DST]...
+#       [--tree SRC:DST]...
 # In the image: /bin/<program>, /lib/modules/<name>.ko, /etc/modules.load (one .ko per
 # line, dependencies first, the --module ones last; --ko files after their deps), /init.
 set -euo pipefail
 out= kdir= init=
-modules=() kos=() bins=() files=() trees=()
+modules=() kos=() bins=() libs_of=() files=() trees=()
 while [ $# -gt 0 ]; do
   case $1 in
     --out) out=$2 ;; --kernel-dir) kdir=$2 ;; --init) init=$2 ;;
-    --module) modules+=("$2") ;; --ko) kos+=("$2") ;; --bin) bins+=("$2") ;;
+    --module) modules+=("$2") ;; --ko) kos+=("$2") ;; --bin) bins+=("$2") ;; --libs-of) libs_of+=("$2") ;;
     --file) files+=("$2") ;; --tree) trees+=("$2") ;;
     *) echo "make_initramfs: unknown option $1" >&2; exit 2 ;;
   esac
@@ -28,13 +29,13 @@ trap 'rm -rf "$root"' EXIT
 mkdir -p "$root"/{bin,sbin,dev,proc,sys,tmp,run,etc,lib/modules,usr/lib}
 cp "$busybox" "$root/bin/busybox"
 
-copy_with_libs() {  # copy_with_libs PROGRAM DEST_DIR
-  cp -L "$1" "$2/"
+copy_libs() {  # copy_libs ELF: the shared libraries it needs, at their own paths
   ldd "$1" 2>/dev/null | awk '/=> \// {print $3} /^[[:space:]]*\/.*ld-linux/ {print $1}' | while read -r lib; do
     [ -f "$root$lib" ] || { mkdir -p "$root$(dirname "$lib")"; cp -L "$lib" "$root$lib"; }
   done
 }
-for b in "${bins[@]}"; do copy_with_libs "$b" "$root/bin"; done
+for b in "${bins[@]}"; do cp -L "$b" "$root/bin/"; copy_libs "$b"; done
+for e in "${libs_of[@]}"; do copy_libs "$e"; done
 
 # Modules: modules.dep lists every (transitive) dependency of a module, the deepest last.
 : > "$root/etc/modules.load"
