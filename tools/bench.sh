@@ -26,6 +26,10 @@ bench() {  # bench NAME COMMAND...
 bench "masked attention (ecu decoder, nuscenes6 mask)" \
   "$build/bin/dt-bench-masked-attention" --preset ecu --rig firmware/rigs/nuscenes6.json --heads 1 --reps "$reps"
 
+# Camera preprocessing (issue 5): scalar vs SIMD per camera frame, nuScenes and tiny sizes.
+bench "camera preprocessing (YUYV/UYVY/NV12/RGB24 -> model input)" \
+  "$build/bin/dt-bench-preprocess" --reps "$((reps * 3))"
+
 # The tokenizer in fp32 / bf16 / int8 against the PyTorch reference, and its kernels.
 preset=${PRESET:-ecu}
 threads=${THREADS:-2}

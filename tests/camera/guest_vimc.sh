@@ -27,7 +27,6 @@ for d in /sys/dev/char/*; do : > "/run/udev/data/c$(basename "$d")"; done
 say "media devices: $(ls /dev | grep -E '^(media|video|v4l-subdev)' | tr '\n' ' ')"
 
 export LIBCAMERA_LOG_LEVELS='*:WARN'
-CAMS="--cam libcamera:Sensor\ B"
 drivetok --model /tiny.dtm --rig /rig.json --frames 3 --deadline-ms 3000 --sync-window-ms 200 --log-every 1 \
   --out-dir /tmp --cam "libcamera:Sensor B" > /tmp/run1.log 2>&1
 rc=$?
