@@ -12,6 +12,9 @@
 //   all mixed   the real mask, but every tile treated as mixed (the mask read per pair);
 //   uniform     the real mask over uniform tiles of `tile` tokens (not cut at group edges);
 //   real        the decoder's schedule: tiles cut at group edges, fully masked tiles skipped.
+// The same comparison for the decoder's fast path (runtime/graph/decoder_attention.h: the
+// schedule run on the active kernel set's GEMM and softmax, what the decoder uses): dense
+// (every tile allowed, the cost of kern::attention_f32) vs the real schedule.
 // The goal (issue 3): real is at least 0.8 × (dense work / computed work) faster than dense,
 // work counted in token pairs (the tiles differ in size). Times are per head (the heads are
 // identical work); --heads times more of them.
@@ -26,6 +29,8 @@
 #include "firmware/rig_file.h"
 #include "runtime/geometry/view_geometry.h"
 #include "runtime/graph/decoder_tiles.h"
+#include "runtime/graph/decoder_attention.h"
+#include "runtime/kernels/dispatch.h"
 #include "runtime/kernels/ref/masked_attention.h"
 #include "tools/common/host_runtime.h"
 
@@ -47,6 +52,18 @@ double time_once(Bench& b, const ref::MaskTiles& t) {
     const float* base = b.qkv.data() + h * b.hd;
     ref::masked_attention_tiled_f32(base, 3 * b.D, base + b.D, 3 * b.D, base + 2 * b.D, 3 * b.D, b.hd, scale, t, 0,
                                     t.n_qt, b.scratch.data(), b.out.data() + h * b.hd, b.D);
+  }
+  return (now_seconds() - t0) / b.heads;
+}
+
+double time_gemm(Bench& b, const ref::MaskTiles& t, void* scratch) {
+  const kern::KernelSet& ks = kern::kernels();
+  const float scale = 1.0f / std::sqrt(static_cast<float>(b.hd));
+  const double t0 = now_seconds();
+  for (int h = 0; h < b.heads; ++h) {
+    const float* base = b.qkv.data() + h * b.hd;
+    masked_attention_gemm_f32(ks, base, 3 * b.D, base + b.D, 3 * b.D, base + 2 * b.D, 3 * b.D, b.hd, scale, t, 0, t.n_qt,
+                              scratch, b.out.data() + h * b.hd, b.D);
   }
   return (now_seconds() - t0) / b.heads;
 }
@@ -156,6 +173,15 @@ int main(int argc, char** argv) {
     }
   const double t_dense = median(times[0]), t_mixed = median(times[1]), t_uni = median(times[2]), t_real = median(times[3]);
   const bool same = std::memcmp(out_mixed.data(), b.out.data(), out_mixed.size() * sizeof(float)) == 0;
+  // The fast path on the active kernel set, dense and real, interleaved the same way.
+  std::vector<uint8_t> gs(masked_attention_gemm_scratch_bytes(tile, tile, T, b.hd) + 64);
+  uint8_t* gs_aligned = gs.data() + (64 - reinterpret_cast<uintptr_t>(gs.data()) % 64) % 64;
+  std::vector<double> tg[2];
+  for (int r = 0; r < reps; ++r) {
+    tg[0].push_back(time_gemm(b, dense, gs_aligned));
+    tg[1].push_back(time_gemm(b, real, gs_aligned));
+  }
+  const double tg_dense = median(tg[0]), tg_real = median(tg[1]);
 
   const double work_ratio = all_pairs / computed, goal = 0.8 * work_ratio, speedup = t_dense / t_real;
   std::printf("  dense (every tile, no mask)        %8.3f s   1.00x\n", t_dense);
@@ -163,10 +189,13 @@ int main(int argc, char** argv) {
   std::printf("  uniform tiles (summary per tile)   %8.3f s   %.2fx\n", t_uni, t_dense / t_uni);
   std::printf("  real schedule (masked tiles skipped) %6.3f s   %.2fx  (vs all mixed %.2fx)\n", t_real, speedup,
               t_mixed / t_real);
+  std::printf("  fast path (%s GEMM + softmax): dense %.3f s, real schedule %.3f s   %.2fx\n", kern::kernels().name,
+              tg_dense, tg_real, tg_dense / tg_real);
   std::printf("skipped %.1f%% of token pairs (%.1f%% of tiles): dense/computed work = %.3f, goal speed-up >= 0.8 x %.3f "
-              "= %.3f: measured %.3f -> %s\n", 100.0 * static_cast<double>(dt.pairs[0]) / all_pairs,
+              "= %.3f: scalar kernel %.3f -> %s, fast path %.3f -> %s\n",
+              100.0 * static_cast<double>(dt.pairs[0]) / all_pairs,
               100.0 * static_cast<double>(dt.tiles[0]) / static_cast<double>(nt2), work_ratio, work_ratio, goal, speedup,
-              speedup >= goal ? "met" : "NOT met");
+              speedup >= goal ? "met" : "NOT met", tg_dense / tg_real, tg_dense / tg_real >= goal ? "met" : "NOT met");
   std::printf("outputs of the real schedule and all-mixed: %s\n", same ? "bit-identical" : "DIFFERENT");
   return same ? 0 : 1;
 }

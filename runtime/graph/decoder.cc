@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "runtime/geometry/view_geometry.h"
+#include "runtime/graph/decoder_attention.h"
 #include "runtime/graph/heads.h"
 #include "runtime/kernels/ref/conv2d.h"
 #include "runtime/kernels/ref/gemm.h"
@@ -61,7 +62,8 @@ Status Decoder::build_graph() {
 
   int x = mem_.add("decoder.embed", T, D);
   add_node(Op::kEmbed, in_scene_, x, 0, 0);
-  const size_t attn = ref::masked_attention_scratch_floats(opts_.attn_tile, opts_.attn_tile, hd);
+  // The attention's scratch (decoder_attention.h), 64-byte aligned inside the node's scratch.
+  const size_t attn = masked_attention_gemm_scratch_bytes(opts_.attn_tile, opts_.attn_tile, T, hd) / sizeof(float) + 16;
   for (uint32_t i = 0; i < c.dec_blocks; ++i) {
     std::snprintf(name, sizeof name, "decoder.block%u", i);
     const int y = mem_.add(name, T, D);
@@ -323,7 +325,8 @@ void Decoder::exec_block(const Node& n) {
   float* ln = ao + T * D;           // [kRows][D]
   float* hid = ln + kRows * D;      // [kRows][mlp]
   float* tmp = hid + kRows * mlp;   // [kRows][D]
-  float* attn = tmp + kRows * D;    // masked-attention scratch
+  float* attn = tmp + kRows * D;    // masked-attention scratch (aligned up to 64 bytes below)
+  attn += (16 - reinterpret_cast<uintptr_t>(attn) / sizeof(float) % 16) % 16;
   for (int64_t r = 0; r < T; r += kRows) {
     const int64_t m = T - r < kRows ? T - r : kRows;
     ref::layernorm_f32(x + r * D, m, D, bw.norm1.g, bw.norm1.b, kLnEps, ln);
@@ -333,8 +336,8 @@ void Decoder::exec_block(const Node& n) {
   const ref::MaskTiles tiles = tiles_.mask_tiles();
   for (int64_t h = 0; h < heads; ++h) {
     const float* base = qkv + h * hd;
-    ref::masked_attention_tiled_f32(base, 3 * D, base + D, 3 * D, base + 2 * D, 3 * D, hd, scale, tiles, 0,
-                                    tiles.n_qt, attn, ao + h * hd, D);
+    masked_attention_gemm_f32(*ks_, base, 3 * D, base + D, 3 * D, base + 2 * D, 3 * D, hd, scale, tiles, 0, tiles.n_qt,
+                              attn, ao + h * hd, D);
   }
   linear(bw.proj, ao, T, D, D, D, y, D);
   ref::add_f32(y, x, y, T * D);

@@ -33,7 +33,8 @@ namespace dtrt {
 struct DecoderOptions {
   int32_t attn_tile = 64;  // tokens per attention tile (queries and keys), 1 … 1024
   // Kernel set for the Linears ("auto", "scalar", "avx2", …; runtime/kernels/dispatch.h);
-  // null: the one already active. The attention and head kernels are the scalar references.
+  // null: the one already active. It runs the Linears and the attention's GEMMs and softmax
+  // (runtime/graph/decoder_attention.h); the heads' convs and resampling are scalar references.
   const char* kernels = nullptr;
 };
 
