@@ -44,6 +44,7 @@ check "unit tests (gtest)"            "$build/bin/dt-unit-tests"
 check "golden tiny vs PyTorch"        tests/golden/run_golden.sh "$build" tiny 7
 check "golden tiny vs PyTorch, seed 2" tests/golden/run_golden.sh "$build" tiny 2
 check "golden tiny full mode vs PyTorch" tests/golden/run_golden_full.sh "$build" tiny 7
+check "golden tiny full mode, seed 3"  tests/golden/run_golden_full.sh "$build" tiny 3
 check "dt-op vs mmcv semantics"       "$py" tests/ops/test_dt_op.py --dt-op "$build/bin/dt-op"
 check "dt-op masked_attention vs dense" "$py" tests/ops/test_masked_attention.py --dt-op "$build/bin/dt-op"
 check "PyTorch reference self-test"   "$py" tools/reference/selftest.py

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <memory>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "firmware/rig_file.h"
@@ -112,6 +113,28 @@ TEST(Pipeline, FullModeSharesThePlannedRegion) {
     std::printf("%s full mode: tokenizer planned %zu, decoder planned %zu, persistent %zu + %zu, arena %zu "
                 "(tokenize mode %zu)\n", name, s.tokenizer_planned, s.decoder_planned, s.tokenizer_persistent,
                 s.decoder_persistent, p->required_arena_bytes(), tok);
+  }
+}
+
+// Pinned decoder sizes (planned, persistent; DecoderOptions defaults), as the tokenizer's
+// arena is pinned in tokenizer_test.cc: growing by more than 2% fails (a memory regression),
+// shrinking by more than 10% too, so that the pin is updated and keeps guarding.
+TEST(Decoder, ArenaSizeRegressionGate) {
+  struct Pin { const char* preset; size_t planned, persistent; } pins[] = {
+      {"tiny", 54715520, 859200}, {"ecu", 181742720, 8697920}, {"paper", 189806720, 17250368}};
+  for (const Pin& p : pins) {
+    ModelConfig c;
+    ASSERT_TRUE(preset_config(p.preset, &c));
+    std::unique_ptr<Decoder> d(new Decoder);
+    ASSERT_TRUE(d->plan(c, DecoderOptions()).ok()) << p.preset;
+    std::printf("[decoder] %-5s planned %zu B, persistent %zu B, standalone arena %zu B\n", p.preset, d->planned_bytes(),
+                d->persistent_bytes(), d->required_arena_bytes());
+    for (auto [got, pin, what] : {std::make_tuple(d->planned_bytes(), p.planned, "planned"),
+                                  std::make_tuple(d->persistent_bytes(), p.persistent, "persistent")}) {
+      const double ratio = static_cast<double>(got) / static_cast<double>(pin);
+      EXPECT_LE(ratio, 1.02) << p.preset << " " << what << " grew from " << pin << " to " << got;
+      EXPECT_GE(ratio, 0.90) << p.preset << " " << what << " shrank from " << pin << " to " << got << ": update the pin";
+    }
   }
 }
 
