@@ -49,12 +49,14 @@ for p in fp32 bf16 int8; do
       -o "$out/${preset}_$p.dtm"
 done
 ls -l "$out"/*.dtm | awk '{print $5 " bytes " $9}'
-bench "PyTorch reference peer (fp32, OpenBLAS)" \
-  env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 tools/bench_peer.py --weights "$out/$preset.safetensors" \
-  --rig "$rig" --inputs "$out/${preset}_in.safetensors" --threads "$threads" --repeat "$frames" --json "$out/peer.json"
+# The machine is shared: the peer runs right before each dt-bench, so each ratio compares
+# runs a minute apart (dt-bench also prints the FMA/VNNI peak it measured, a load gauge).
 for p in fp32 bf16 int8; do
+  bench "PyTorch reference peer (fp32, OpenBLAS), before $p" \
+    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 tools/bench_peer.py --weights "$out/$preset.safetensors" \
+    --rig "$rig" --inputs "$out/${preset}_in.safetensors" --threads "$threads" --repeat 2 --json "$out/peer_$p.json"
   bench "dt-bench $p" "$build/bin/dt-bench" --model "$out/${preset}_$p.dtm" --rig "$rig" --threads "$threads" \
-    --frames "$frames" --peer-json "$out/peer.json" --json "$out/bench_$p.json"
+    --frames "$frames" --peer-json "$out/peer_$p.json" --json "$out/bench_$p.json"
 done
 bench "kernel micro benchmarks (Google Benchmark)" "$build/bin/dt-bench-micro" --benchmark_min_time=0.2 \
   --benchmark_out="$out/micro.json" --benchmark_out_format=json

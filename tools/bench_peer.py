@@ -53,7 +53,7 @@ def main():
     images = torch.from_numpy(safetensors_io.load(a.inputs)[0]["images"])
     geom = ref.compute_geometry(cfg, cams)
     res = {"threads": a.threads, "torch": torch.__version__, "preset": cfg["preset"],
-           "blas": torch.__config__.show().count("openblas") > 0 and "openblas" or "other",
+           "libblas": os.path.realpath("/usr/lib/x86_64-linux-gnu/libblas.so.3"),
            "env_OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
            "env_OPENBLAS_L2_SIZE": os.environ.get("OPENBLAS_L2_SIZE")}
     with torch.no_grad():

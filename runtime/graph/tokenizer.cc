@@ -35,20 +35,6 @@ class LinearCounter final : public WeightBinder {
   int64_t rows = 0, k_max = 0;
 };
 
-// Output channels [n0, n0 + n) of a Linear: the same weight, offset.
-LinearW slice_rows(const LinearW& l, int64_t n0, int64_t n) {
-  LinearW s = l;
-  const int64_t bytes = l.dtype == DType::kI8 ? 1 : l.dtype == DType::kBF16 ? 2 : 4;
-  s.data = static_cast<const uint8_t*>(l.data) + n0 * l.in * bytes;
-  if (l.w) s.w = l.w + n0 * l.in;
-  if (l.b) s.b = l.b + n0;
-  if (l.w_scale) s.w_scale = l.w_scale + n0;
-  if (l.deq) s.deq = l.deq + n0;
-  if (l.wsum) s.wsum = l.wsum + n0;
-  s.out = n;
-  return s;
-}
-
 template <class F>
 void task_trampoline(void* arg, int task, int worker) {
   (*static_cast<F*>(arg))(task, worker);
@@ -209,11 +195,13 @@ Status Tokenizer::build_graph() {
   for (uint32_t i = 0; i < c.enc_layers; ++i) {
     std::snprintf(name, sizeof name, "bev.layer%u.value", i);
     const int v = mem_.add(name, cams, keys, C);
-    add_node(Op::kValueProj, vin, -1, v, 0, static_cast<int>(i));
+    add_node(Op::kValueProj, vin, -1, v, static_cast<size_t>(W * 2 * kern::kLinearChunkM * C), static_cast<int>(i));
 
     std::snprintf(name, sizeof name, "bev.layer%u.sa", i);
     const int sa = mem_.add(name, c.bev_h, c.bev_w, C);
-    add_node(Op::kSelfAttn, q, -1, sa, static_cast<size_t>(N * C + W * kRows * (2 * C + 5 * sa_hp)), static_cast<int>(i));
+    add_node(Op::kSelfAttn, q, -1, sa,
+             static_cast<size_t>(N * C + W * kRows * (2 * C + 5 * sa_hp) + W * 2 * kern::kLinearChunkM * C),
+             static_cast<int>(i));
     add_stage(name, sa);
 
     std::snprintf(name, sizeof name, "bev.layer%u.ca", i);
@@ -444,7 +432,7 @@ void Tokenizer::exec(const Node& n) {
       const int64_t keys = mem_.dim(n.out, 1), C = c.c_bev;
       for (uint32_t cam = 0; cam < c.n_cams; ++cam)
         value_proj_hm(w_.layers[n.index].ca_value, f(n.in[0]) + cam * keys * C, keys, c.ca_heads,
-                      f(n.out) + cam * keys * C);
+                      f(n.out) + cam * keys * C, f(n.scratch));
       return;
     }
     case Op::kSelfAttn: return exec_self_attn(n);
@@ -587,15 +575,18 @@ void Tokenizer::exec_value_input(const Node& n) {
     }
 }
 
-// The value projection of a deformable attention, written HEAD-MAJOR: out [H][rows][hd]
-// (one Linear per head over that head's output channels), the layout the tiled MSDA
-// kernels read. Tasks: row chunks.
-void Tokenizer::value_proj_hm(const LinearW& l, const float* x, int64_t rows, int64_t heads, float* out) {
+// The value projection of a deformable attention, written HEAD-MAJOR: out [H][rows][hd],
+// the layout the tiled MSDA kernels read. Tasks: row chunks; each computes its rows
+// [m][C] into its worker's slice of `tmp` ([workers][2·kLinearChunkM][C]) and scatters them.
+void Tokenizer::value_proj_hm(const LinearW& l, const float* x, int64_t rows, int64_t heads, float* out, float* tmp) {
   const int64_t C = l.out, hd = C / heads, step = 2 * kern::kLinearChunkM;
   parallel(static_cast<int>(chunks(rows, step)), [&](int t, int wk) {
     const int64_t r = t * step, m = rows - r < step ? rows - r : step;
+    float* y = tmp + wk * step * C;
+    linear(l, x + r * C, m, C, y, C, Act::kNone, wk);
     for (int64_t h = 0; h < heads; ++h)
-      linear(slice_rows(l, h * hd, hd), x + r * C, m, C, out + (h * rows + r) * hd, hd, Act::kNone, wk);
+      for (int64_t i = 0; i < m; ++i)
+        std::memcpy(out + (h * rows + r + i) * hd, y + i * C + h * hd, static_cast<size_t>(hd) * sizeof(float));
   });
 }
 
@@ -608,7 +599,7 @@ void Tokenizer::exec_self_attn(const Node& n) {
   float* out = f(n.out);
   float* val = f(n.scratch);  // [H][N][hd] head-major values
   const int64_t slice = kRows * (2 * C + 5 * H * P);
-  value_proj_hm(e.sa_value, query, N, H, val);
+  value_proj_hm(e.sa_value, query, N, H, val, val + N * C + workers() * slice);
   const int32_t hw[2] = {static_cast<int32_t>(c.bev_h), static_cast<int32_t>(c.bev_w)};
   const int64_t start[1] = {0};
   const ref::MsdaLevels lv{1, hw, start};

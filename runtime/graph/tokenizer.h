@@ -133,7 +133,7 @@ class Tokenizer {
   void exec_cross_attn(const Node& n);
   void exec_ffn(const Node& n);
   void exec_patchify(const Node& n);
-  void value_proj_hm(const LinearW& l, const float* x, int64_t rows, int64_t heads, float* out);
+  void value_proj_hm(const LinearW& l, const float* x, int64_t rows, int64_t heads, float* out, float* tmp);
 
   // y[M, out] = act(x[M, in] · Wᵀ + b) in the layer's stored precision, on the calling
   // worker (its slice of the pack scratch). linear_rows splits M over the pool.
