@@ -15,6 +15,7 @@
 // GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 #include <immintrin.h>
 
@@ -130,6 +131,23 @@ struct Store {
 };
 
 inline void store_tile(const __m512* v, int np, int nr, int64_t m0, int64_t mc, int64_t n0, const Store& s) {
+  if (s.yq == nullptr) {  // fp32 out: transpose each 16-row panel in registers, one masked store per row
+    const __mmask16 cols = static_cast<__mmask16>((1u << nr) - 1u);
+    for (int p = 0; p < np; ++p) {
+      __m512 r[16];
+      for (int j = 0; j < 16; ++j) {
+        r[j] = j < nr ? v[p * kNR + j] : _mm512_setzero_ps();
+        if (s.act == Act::kRelu) r[j] = _mm512_max_ps(r[j], _mm512_setzero_ps());  // = (x > 0 ? x : 0)
+      }
+      transpose16(r);
+      for (int i = 0; i < 16; ++i) {
+        const int64_t m = m0 + p * 16 + i;
+        if (m >= mc) break;
+        _mm512_mask_storeu_ps(s.y + m * s.ldy + n0, cols, r[i]);
+      }
+    }
+    return;
+  }
   alignas(64) float t[2][kNR][16];
   for (int p = 0; p < np; ++p)
     for (int j = 0; j < nr; ++j) {

@@ -6,6 +6,7 @@
 // GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #endif
 #include <immintrin.h>
 
