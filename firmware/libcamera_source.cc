@@ -87,7 +87,8 @@ class LibcameraSource final : public CameraSource {
   ImageLayout layout_;
   bool have_manager_ = false;
   std::shared_ptr<lc::Camera> camera_;
-  bool acquired_ = false, running_ = false, connected_ = false;
+  bool acquired_ = false, connected_ = false;
+  std::atomic<bool> running_{false};  // also read by the completion handler
   std::unique_ptr<lc::CameraConfiguration> config_;
   lc::Stream* stream_ = nullptr;
   std::unique_ptr<lc::FrameBufferAllocator> allocator_;
