@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The runtime library must not reference the heap or exceptions: nm -u lists every
-# symbol libdtrt.a needs from outside; any of these is a failure.
+# The runtime library must not reference the heap or exceptions, and must not end the
+# process (assert, abort, exit: it returns a Status instead): nm -u lists every symbol
+# libdtrt.a needs from outside; any of these is a failure.
 set -u
 if [ "${1:-}" = "--selftest" ]; then
   # Show that the check can fail: a library that calls malloc must be caught.
@@ -17,13 +18,13 @@ lib=${1:-build/lib/libdtrt.a}
 # Undefined in some member and defined in none: what the library takes from outside.
 undef=$(comm -23 <(nm -u -C "$lib" | sed -n 's/^ *U //p' | sort -u) \
                  <(nm --defined-only -C "$lib" | sed -n 's/^[0-9a-f]* [A-Za-z] //p' | sort -u))
-bad=$(echo "$undef" | grep -E '^(malloc|calloc|realloc|free|aligned_alloc|posix_memalign|memalign|__cxa_throw|__cxa_allocate_exception|__cxa_begin_catch|__cxa_guard_acquire|_Unwind_Resume)$|^operator (new|delete)|^std::__throw' || true)
+bad=$(echo "$undef" | grep -E '^(malloc|calloc|realloc|free|aligned_alloc|posix_memalign|memalign|__cxa_throw|__cxa_allocate_exception|__cxa_begin_catch|__cxa_guard_acquire|_Unwind_Resume|__assert_fail|abort|exit|_exit)$|^operator (new|delete)|^std::__throw' || true)
 echo "runtime-symbols: $lib takes $(echo "$undef" | wc -l) symbols from outside:"
 echo "$undef" | tr '\n' ' ' | fold -s -w 100 | sed 's/^/  /'
 echo
 if [ -n "$bad" ]; then
-  echo "runtime-symbols: FAIL, heap, exception or guarded-static symbols referenced:"
+  echo "runtime-symbols: FAIL, heap, exception, guarded-static or process-ending symbols referenced:"
   echo "$bad" | sed 's/^/  /'
   exit 1
 fi
-echo "runtime-symbols: PASS (no malloc/calloc/realloc/free, operator new/delete, __cxa_throw, std::__throw_*)"
+echo "runtime-symbols: PASS (no malloc/calloc/realloc/free, operator new/delete, __cxa_throw, std::__throw_*, assert/abort/exit)"
