@@ -17,3 +17,7 @@ fi
 "$build/bin/dt-inspect" --plan-all
 "$build/bin/drivetok" --model "$out/$preset.dtm" --rig "$rig" --frames "$frames" --out "$out/tokens_$preset.dtt"
 echo "demo: scene tokens written to $out/tokens_$preset.dtt"
+# The decoder's visibility mask of the rig (one colour per camera, overlaps and blind spots).
+"$build/bin/dt-vis" --preset "$preset" --rig "$rig" --mask "$out/visibility_nuscenes6.png" > /dev/null &&
+  "$build/bin/dt-vis" --preset "$preset" --rig "$rig" --mask "$out/visibility_nuscenes6_cells.png" --cells > /dev/null &&
+  echo "demo: visibility mask of $rig written to $out/visibility_nuscenes6.png (tokens) and _cells.png (BEV cells)"
