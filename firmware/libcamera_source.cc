@@ -319,7 +319,8 @@ FrameWait LibcameraSource::next_frame(uint64_t deadline_ns, CameraFrame* frame, 
       frame->image.plane[0] = plane_[best][0];
       frame->image.bytes[0] = used_[best][0];
       if (layout_.format == PixelFormat::kNV12) frame->image.plane[1] = plane_[best][1], frame->image.bytes[1] = used_[best][1];
-      frame->timestamp_ns = ts_[best] ? ts_[best] : monotonic_ns();
+      const uint64_t now = monotonic_ns();
+      frame->timestamp_ns = ts_[best] && ts_[best] <= now ? ts_[best] : now;  // unknown or another clock: now
       frame->sequence = seq_[best];
       frame->buffer = best;
       ++stats.frames;

@@ -418,6 +418,8 @@ FrameWait V4l2Source::next_frame(uint64_t deadline_ns, CameraFrame* frame, Statu
                               static_cast<uint64_t>(b.timestamp.tv_usec) * 1000ull;
       else
         frame->timestamp_ns = monotonic_ns();
+      const uint64_t now = monotonic_ns();
+      if (frame->timestamp_ns > now) frame->timestamp_ns = now;  // a driver stamping with another clock
       frame->sequence = b.sequence;
       frame->buffer = static_cast<int32_t>(b.index);
       ++stats.frames;
