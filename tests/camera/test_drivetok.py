@@ -140,6 +140,9 @@ def main():
               f"{len(b)} sets")
 
         # No heap calls per frame: every source kind and sink, a stalled camera included.
+        # (Not under sanitizers: ASan owns malloc.)
+        if os.environ.get("SAN"):
+            return finish()
         od, shm2 = f"{work}/alloc", f"/dt-alloc-{os.getpid()}"
         os.mkdir(od); os.mkdir(f"{work}/rec2")
         rc, out, _ = run([f"{BUILD}/bin/dt-test-loop-alloc", "--model", m, "--rig", RIG, "--frames", "12",
@@ -153,6 +156,10 @@ def main():
               line[-1] if line else f"exit {rc}: {out[-300:]}")
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    return finish()
+
+
+def finish():
     for name, ok, detail in results:
         print(f"{'PASS' if ok else 'FAIL'} {name}: {detail}")
     failed = sum(1 for _, ok, _ in results if not ok)
