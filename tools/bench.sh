@@ -49,14 +49,38 @@ for p in fp32 bf16 int8; do
       -o "$out/${preset}_$p.dtm"
 done
 ls -l "$out"/*.dtm | awk '{print $5 " bytes " $9}'
-# The machine is shared: the peer runs right before each dt-bench, so each ratio compares
-# runs a minute apart (dt-bench also prints the FMA/VNNI peak it measured, a load gauge).
-for p in fp32 bf16 int8; do
-  bench "PyTorch reference peer (fp32, OpenBLAS), before $p" \
+# The machine is shared and its load swings (PyTorch's forward has measured 7 s and 17 s an
+# hour apart): the peer runs before the first and after every dt-bench, dt-bench prints the
+# ratio to the peer just before it, and the summary at the end divides by the FASTER of the
+# two peers around each run (the conservative ratio). dt-bench also prints the FMA/VNNI
+# peak it measured, a gauge of the load during its run.
+peer() {  # peer N: one PyTorch run into peer_N.json
+  bench "PyTorch reference peer $1 (fp32, OpenBLAS)" \
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 tools/bench_peer.py --weights "$out/$preset.safetensors" \
-    --rig "$rig" --inputs "$out/${preset}_in.safetensors" --threads "$threads" --repeat 2 --json "$out/peer_$p.json"
+    --rig "$rig" --inputs "$out/${preset}_in.safetensors" --threads "$threads" --repeat 2 --json "$out/peer_$1.json"
+}
+peer 0
+i=0
+for p in fp32 bf16 int8; do
   bench "dt-bench $p" "$build/bin/dt-bench" --model "$out/${preset}_$p.dtm" --rig "$rig" --threads "$threads" \
-    --frames "$frames" --peer-json "$out/peer_$p.json" --json "$out/bench_$p.json"
+    --frames "$frames" --peer-json "$out/peer_$i.json" --json "$out/bench_$p.json"
+  i=$((i + 1)); peer $i
 done
+echo "== summary (ratio = PyTorch time / ours, PyTorch = the faster of the runs just before and after)"
+/usr/bin/python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+peers = [json.load(open(f"{out}/peer_{i}.json")) for i in range(4)]
+runs = ", ".join("%.2f s" % p["forward_s"] for p in peers)
+print(f"  PyTorch tokenize runs: {runs}")
+for i, prec in enumerate(["fp32", "bf16", "int8"]):
+    b = json.load(open(f"{out}/bench_{prec}.json"))
+    fwd = min(peers[i]["forward_s"], peers[i + 1]["forward_s"])
+    ca = min(peers[i]["msda_ca_s"], peers[i + 1]["msda_ca_s"])
+    g = b["int8_gemm"]
+    print(f"  {prec:5s} tokenize {b['frame_s']:.3f} s  vs PyTorch {fwd:.2f} s: {fwd / b['frame_s']:.2f}x;  "
+          f"MSDA pass {b['msda_ca_pass_s'] * 1e3:.1f} ms: {ca / b['msda_ca_pass_s']:.1f}x;  "
+          f"int8 GEMM {g['gops_1t']:.0f} GOP/s = {100 * g['frac_of_vnni_peak_1t']:.0f}% of the 1-thread VNNI peak")
+PY
 bench "kernel micro benchmarks (Google Benchmark)" "$build/bin/dt-bench-micro" --benchmark_min_time=0.2 \
   --benchmark_out="$out/micro.json" --benchmark_out_format=json
