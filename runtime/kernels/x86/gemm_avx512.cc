@@ -177,6 +177,7 @@ inline void store_tile(const __m512* v, int np, int nr, int64_t m0, int64_t mc, 
 template <int NP, bool kStrided>
 void tile_f32(const float* pk, int64_t K, const float* w0, int64_t ldw, const float* const* wr, __m512* out) {
   __m512 c[NP * kNR];
+#pragma GCC unroll 24
   for (int i = 0; i < NP * kNR; ++i) c[i] = _mm512_setzero_ps();
   const float* a0 = pk;
   const float* a1 = pk + K * kP;
@@ -191,6 +192,7 @@ void tile_f32(const float* pk, int64_t K, const float* w0, int64_t ldw, const fl
       if (NP == 2) c[kNR + j] = _mm512_fmadd_ps(x1, b, c[kNR + j]);
     }
   }
+#pragma GCC unroll 24
   for (int i = 0; i < NP * kNR; ++i) out[i] = c[i];
 }
 
@@ -284,6 +286,7 @@ inline int32_t load_quad(const int8_t* row, int64_t g, int64_t K) {
 template <int NP, bool kStrided>
 void tile_s8(const uint8_t* pk, int64_t G, int64_t K, const int8_t* w0, const int8_t* const* wr, __m512i* out) {
   __m512i c[NP * kNR];
+#pragma GCC unroll 24
   for (int i = 0; i < NP * kNR; ++i) c[i] = _mm512_setzero_si512();
   const uint8_t* a0 = pk;
   const uint8_t* a1 = pk + G * 64;
@@ -304,14 +307,58 @@ void tile_s8(const uint8_t* pk, int64_t G, int64_t K, const int8_t* w0, const in
   for (int64_t g = Gfull; g < G; ++g) {  // K % 4: the last group is zero-padded
     const __m512i x0 = _mm512_load_si512(a0 + g * 64);
     const __m512i x1 = NP == 2 ? _mm512_load_si512(a1 + g * 64) : x0;
-    for (int j = 0; j < kNR; ++j) {
+#pragma GCC unroll 12
+    for (int j = 0; j < kNR; ++j) {  // (unrolled: every c[] index a constant, so c stays in registers)
       const __m512i b = _mm512_set1_epi32(load_quad(kStrided ? rb[j / 4] + (j % 4) * K : wr[j], g, K));
       c[j] = _mm512_dpbusd_epi32(c[j], x0, b);
       if (NP == 2) c[kNR + j] = _mm512_dpbusd_epi32(c[kNR + j], x1, b);
     }
   }
+#pragma GCC unroll 24
   for (int i = 0; i < NP * kNR; ++i) out[i] = c[i];
 }
+// The full-chunk int8 tile: all 4 panels (64 rows) × 6 channels, 24 accumulators; per
+// group of 4 k it loads 4 input vectors and 6 broadcasts for 24 vpdpbusd (the 2 × 12 tile
+// needs 14 loads for the same work).
+template <bool kStrided>
+void tile_s8_4x6(const uint8_t* pk, int64_t G, int64_t K, const int8_t* w0, const int8_t* const* wr, __m512i* out) {
+  __m512i c[24];
+#pragma GCC unroll 24
+  for (int i = 0; i < 24; ++i) c[i] = _mm512_setzero_si512();
+  const uint8_t* a0 = pk;
+  const uint8_t* a1 = pk + G * 64;
+  const uint8_t* a2 = pk + 2 * G * 64;
+  const uint8_t* a3 = pk + 3 * G * 64;
+  const int8_t* rb[2] = {w0, w0 + 3 * K};
+  const int64_t Gfull = K / 4;
+  for (int64_t g = 0; g < Gfull; ++g) {
+    const __m512i x0 = _mm512_load_si512(a0 + g * 64), x1 = _mm512_load_si512(a1 + g * 64);
+    const __m512i x2 = _mm512_load_si512(a2 + g * 64), x3 = _mm512_load_si512(a3 + g * 64);
+#pragma GCC unroll 6
+    for (int j = 0; j < 6; ++j) {
+      int32_t q;
+      std::memcpy(&q, (kStrided ? rb[j / 3] + (j % 3) * K : wr[j]) + 4 * g, 4);
+      const __m512i b = _mm512_set1_epi32(q);
+      c[j] = _mm512_dpbusd_epi32(c[j], x0, b);
+      c[6 + j] = _mm512_dpbusd_epi32(c[6 + j], x1, b);
+      c[12 + j] = _mm512_dpbusd_epi32(c[12 + j], x2, b);
+      c[18 + j] = _mm512_dpbusd_epi32(c[18 + j], x3, b);
+    }
+  }
+  for (int64_t g = Gfull; g < G; ++g) {  // K % 4: the last group is zero-padded
+    const __m512i x[4] = {_mm512_load_si512(a0 + g * 64), _mm512_load_si512(a1 + g * 64),
+                          _mm512_load_si512(a2 + g * 64), _mm512_load_si512(a3 + g * 64)};
+#pragma GCC unroll 6
+    for (int j = 0; j < 6; ++j) {  // (unrolled: every c[] index a constant, so c stays in registers)
+      const __m512i b = _mm512_set1_epi32(load_quad(kStrided ? rb[j / 3] + (j % 3) * K : wr[j], g, K));
+#pragma GCC unroll 4
+      for (int p = 0; p < 4; ++p) c[6 * p + j] = _mm512_dpbusd_epi32(c[6 * p + j], x[p], b);
+    }
+  }
+#pragma GCC unroll 24
+  for (int i = 0; i < 24; ++i) out[i] = c[i];
+}
+
 }  // namespace
 
 void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w, const float* deq,
@@ -324,6 +371,27 @@ void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale
     const int64_t mc = M - c0 < kLinearChunkM ? M - c0 : kLinearChunkM;
     pack_s8(x + c0 * ldx, mc, K, ldx, inv, pk);
     const Store sc{yq ? nullptr : y + c0 * ldy, yq ? yq + c0 * ldy : nullptr, ldy, out_inv_scale, act};
+    if (panels(mc) == 4) {  // a full chunk: the 4 × 6 tile
+      for (int64_t n0 = 0; n0 < N; n0 += 6) {
+        const int nr = N - n0 < 6 ? static_cast<int>(N - n0) : 6;
+        const int8_t* wr[6];
+        for (int j = 0; j < 6; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
+        __m512i acc[24];
+        if (nr == 6) tile_s8_4x6<true>(pk, G, K, w + n0 * K, wr, acc);
+        else tile_s8_4x6<false>(pk, G, K, w + n0 * K, wr, acc);
+        for (int half = 0; half < 2; ++half) {  // panels (0, 1) and (2, 3) through the shared epilogue
+          __m512 v[2 * kNR];
+          for (int q = 0; q < 2; ++q)
+            for (int j = 0; j < nr; ++j) {
+              const __m512i t = _mm512_sub_epi32(acc[(2 * half + q) * 6 + j], _mm512_set1_epi32(128 * wsum[n0 + j]));
+              v[q * kNR + j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(t), _mm512_set1_ps(deq[n0 + j]),
+                                               _mm512_set1_ps(bias ? bias[n0 + j] : 0.0f));
+            }
+          store_tile(v, 2, nr, 2 * half * kP, mc, n0, sc);
+        }
+      }
+      continue;
+    }
     for (int64_t n0 = 0; n0 < N; n0 += kNR) {
       const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
       const int8_t* wr[kNR];
