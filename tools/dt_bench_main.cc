@@ -9,7 +9,9 @@
 // fraction of the VNNI peak; the tiled deformable-attention pass at the model's spatial
 // cross-attention shape; and, with --peer-json, the PyTorch times and the speed-up ratios.
 // Timings are medians over --frames runs after one warm-up.
+#if defined(__x86_64__)
 #include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <cmath>

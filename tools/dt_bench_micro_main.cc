@@ -4,8 +4,9 @@
 //   one attention head (704 tokens, hd 64), softmax rows, GELU, LayerNorm, MSDA (64 cells).
 // Counters: items = multiply-adds (or elements), so "items/s" ×2 is GOP/s for the GEMMs.
 //   dt-bench-micro [--benchmark_filter=REGEX] [--benchmark_format=json]
-// Built without Google Benchmark (a cross build), it prints a note and exits 0.
-#if __has_include(<benchmark/benchmark.h>)
+// Built without Google Benchmark, it prints a note and exits 0: on non-x86 targets unless
+// -DDTRT_GBENCH (the aarch64 cross compiler sees the host's benchmark header, not its library).
+#if __has_include(<benchmark/benchmark.h>) && (defined(__x86_64__) || defined(DTRT_GBENCH))
 #include <benchmark/benchmark.h>
 
 #include <cstring>
@@ -140,7 +141,7 @@ int main(int argc, char** argv) {
 #else
 #include <cstdio>
 int main() {
-  std::printf("dt-bench-micro: built without Google Benchmark (cross build); nothing to run\n");
+  std::printf("dt-bench-micro: built without Google Benchmark (non-x86 target); nothing to run\n");
   return 0;
 }
 #endif
