@@ -11,6 +11,7 @@
 #include <cstring>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "firmware/camera_source.h"
@@ -22,7 +23,9 @@
 #include "firmware/token_sink.h"
 #include "firmware/v4l2_source.h"
 #include "runtime/kernels/ref/preprocess.h"
+#include "runtime/kernels/dispatch.h"
 #include "tools/common/host_runtime.h"
+#include "tools/common/thread_pool.h"
 
 namespace dtrt {
 
@@ -39,7 +42,7 @@ void on_signal(int sig) {
 int usage() {
   std::fprintf(stderr,
                "usage: drivetok --model M.dtm --rig RIG.json [--cam SPEC]... [--frames N] [--seed S]\n"
-               "                [--out FILE.dtt | --out-dir DIR] [--shm NAME [--shm-slots N]] [--arena-bytes N]\n"
+               "                [--out FILE.dtt | --out-dir DIR] [--shm NAME [--shm-slots N]] [--arena-bytes N] [--threads N]\n"
                "                [--sync-window-ms W] [--deadline-ms D] [--log-every N] [--record DIR]\n"
                "                [--preprocess auto|scalar|avx2|neon]\n"
                "  --cam SPEC  source of the next camera, in rig order (default: the rig's \"source\"):\n"
@@ -55,6 +58,7 @@ struct Args {
   long frames = 1;
   uint64_t seed = 1;
   size_t arena_bytes = 0;
+  int threads = 0;  // 0: one per core
   uint32_t shm_slots = 4;
   double window_ms = 40, deadline_ms = 200;
   long log_every = 10;
@@ -99,6 +103,9 @@ int parse_args(int argc, char** argv, Args* a) {
     } else if (k == "--arena-bytes") {
       if (!parse_num(v, 0, 1e15, &d)) return bad("expected a byte count");
       a->arena_bytes = std::strtoull(v.c_str(), nullptr, 10);
+    } else if (k == "--threads") {
+      if (!parse_num(v, 0, kMaxWorkers, &d) || d != std::floor(d)) return bad("expected 0 (one per core) .. 16");
+      a->threads = static_cast<int>(d);
     } else if (k == "--sync-window-ms") {
       if (!parse_num(v, 0.001, 1e6, &d)) return bad("expected milliseconds > 0");
       a->window_ms = d;
@@ -240,15 +247,21 @@ int drivetok_main(int argc, char** argv, const DrivetokHooks* hooks) {
                   "rescaled per axis; give the rig the camera's own image size\n", a_src, a_rig, rc.width, rc.height);
   }
 
-  // The tokenizer, on the rig as the model sees it.
+  // The tokenizer, on the rig as the model sees it, with a fixed thread pool created here,
+  // once (the runtime only calls parallel_for; outputs are bit-identical for any count).
+  const int n_threads = a.threads > 0 ? a.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  ThreadPool pool(n_threads);
+  TokenizerOptions topts;
+  topts.parallel = pool.parallel();
   HostTokenizer ht;
   const uint64_t t_init = monotonic_ns();
   if (a.arena_bytes == 0) {
-    if (!(s = make_tokenizer(model.file, model_rig, TokenizerOptions(), &ht)).ok()) return fail(s);
+    if (!(s = make_tokenizer(model.file, model_rig, topts, &ht)).ok()) return fail(s);
   } else {  // a fixed arena, as on an ECU: too small must be a clear init error
     ht.arena.assign(a.arena_bytes, 0);
-    if (!(s = ht.tok->init(model.file, model_rig, ht.arena.data(), a.arena_bytes, TokenizerOptions())).ok()) return fail(s);
+    if (!(s = ht.tok->init(model.file, model_rig, ht.arena.data(), a.arena_bytes, topts)).ok()) return fail(s);
   }
+  std::printf("drivetok: kernels %s, %d thread(s)\n", kern::kernels().name, pool.size());
   const double init_s = ms(monotonic_ns() - t_init) * 1e-3;
   const TensorView input = ht.tok->input();
   const TensorView tokens = ht.tok->scene_tokens();

@@ -104,11 +104,12 @@ def main():
         expect_error("rig: not JSON", drivetok(m, bad_json), r"rig")
         expect_error("rig: file missing", drivetok(m, f"{work}/none.json"), r"cannot|no such")
 
-        # Arena one byte too small.
+        # Arena one byte too small. dt-inspect plans for one worker (per-worker scratch grows
+        # the arena with the thread count), so drivetok runs on one thread here.
         rc, out = run([f"{BUILD}/bin/dt-inspect", "--preset", "tiny", "--plan"])
         need = int(re.search(r"arena\s+(\d+) B", out).group(1))
-        expect_error("arena one byte too small", drivetok(m, RIG, "--arena-bytes", str(need - 1)), r"arena too small")
-        rc, out = run(drivetok(m, RIG, "--arena-bytes", str(need)))
+        expect_error("arena one byte too small", drivetok(m, RIG, "--threads", "1", "--arena-bytes", str(need - 1)), r"arena too small")
+        rc, out = run(drivetok(m, RIG, "--threads", "1", "--arena-bytes", str(need)))
         results.append(("arena of exactly required_arena_bytes runs", rc == 0, f"exit {rc}"))
 
         # dt-quant on bad checkpoints.
