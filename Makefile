@@ -187,7 +187,7 @@ $(BUILD)/embedded/tiny.dtm:
 	@$(MAKE) --no-print-directory BUILD=$(HOST_BUILD) CROSS= $(HOST_BUILD)/bin/dt-init $(HOST_BUILD)/bin/dt-quant
 	@mkdir -p $(dir $@)
 	$(HOST_BUILD)/bin/dt-init --preset tiny --seed 1 --weights $(BUILD)/embedded/tiny.safetensors
-	$(HOST_BUILD)/bin/dt-quant --precision fp32 $(BUILD)/embedded/tiny.safetensors -o $@
+	$(HOST_BUILD)/bin/dt-quant --precision fp32 --no-decoder $(BUILD)/embedded/tiny.safetensors -o $@
 
 $(BUILD)/gen/embedded_arena.h: $(EMBED_MODEL)
 	@$(MAKE) --no-print-directory BUILD=$(HOST_BUILD) CROSS= $(HOST_BUILD)/bin/dt-inspect
