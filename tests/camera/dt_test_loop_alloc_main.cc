@@ -1,6 +1,6 @@
 // Counts heap calls in the drivetok frame loop after start-up: the real program
 // (firmware/drivetok_app.cc, same options) with the process's malloc family and operator
-// new/delete replaced by counting wrappers (the technique of tests/no_alloc). Counting
+// new/delete replaced by counting wrappers (tests/lib/heap_hooks.h). Counting
 // starts when every source streams, the tokenizer is initialised and the sinks are open,
 // and stops after the last frame set, so sources (frame sync, V4L2 DQBUF/QBUF,
 // synthetic rendering, replay), preprocessing, the tokenizer and the sinks (files, the
@@ -9,65 +9,30 @@
 // Paths /fake/video0 … /fake/video7 are fake V4L2 devices (tests/camera/fake_v4l2.h):
 // even numbers single-planar YUYV, odd numbers multi-planar NV12M, 200 fps.
 // Exits 1 when drivetok fails or any heap call was counted.
-#include <malloc.h>
-
-#include <atomic>
 #include <cstdio>
 #include <cstdlib>
-#include <new>
 
 #include "firmware/drivetok_app.h"
 #include "tests/camera/fake_v4l2.h"
-
-extern "C" {
-void* __libc_malloc(size_t);
-void* __libc_calloc(size_t, size_t);
-void* __libc_realloc(void*, size_t);
-void* __libc_memalign(size_t, size_t);
-void __libc_free(void*);
-}
+#include "tests/lib/heap_hooks.h"
 
 namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_calls{0};
-inline void note() {
-  if (g_counting.load(std::memory_order_relaxed)) g_calls.fetch_add(1, std::memory_order_relaxed);
-}
 long g_sets = 0;
-void on_started(void*) { g_counting = true; }
+long g_calls = 0;
+void on_started(void*) { heap_counting(true); }
 void on_finished(void*, long sets) {
-  g_counting = false;
+  g_calls = heap_counting(false);
   g_sets = sets;
 }
 }  // namespace
 
-extern "C" {
-void* malloc(size_t n) { note(); return __libc_malloc(n); }
-void* calloc(size_t a, size_t b) { note(); return __libc_calloc(a, b); }
-void* realloc(void* p, size_t n) { note(); return __libc_realloc(p, n); }
-void free(void* p) { if (p) note(); __libc_free(p); }
-void* memalign(size_t a, size_t n) { note(); return __libc_memalign(a, n); }
-void* aligned_alloc(size_t a, size_t n) { note(); return __libc_memalign(a, n); }
-int posix_memalign(void** out, size_t a, size_t n) {
-  note();
-  *out = __libc_memalign(a, n);
-  return *out ? 0 : 12;
-}
-}
-void* operator new(size_t n) { note(); void* p = __libc_malloc(n ? n : 1); if (!p) std::abort(); return p; }
-void* operator new[](size_t n) { note(); void* p = __libc_malloc(n ? n : 1); if (!p) std::abort(); return p; }
-void operator delete(void* p) noexcept { if (p) note(); __libc_free(p); }
-void operator delete[](void* p) noexcept { if (p) note(); __libc_free(p); }
-void operator delete(void* p, size_t) noexcept { if (p) note(); __libc_free(p); }
-void operator delete[](void* p, size_t) noexcept { if (p) note(); __libc_free(p); }
-
 int main(int argc, char** argv) {
   // The counter must be able to see a call, or a zero would mean nothing.
-  g_counting = true;
+  heap_counting(true);
   void* probe = std::malloc(16);
-  g_counting = false;
+  const long probe_calls = heap_counting(false);
   std::free(probe);
-  if (g_calls.exchange(0) != 1) {
+  if (probe_calls != 1) {
     std::fprintf(stderr, "loop-alloc: the malloc hook does not count\n");
     return 1;
   }
@@ -87,8 +52,7 @@ int main(int argc, char** argv) {
   hooks.finished = on_finished;
   hooks.v4l2 = &fake;
   const int rc = dtrt::drivetok_main(argc, argv, &hooks);
-  g_counting = false;
-  const long calls = g_calls.load();
+  const long calls = g_calls + heap_counting(false);  // + any after `finished`, had it not run
   std::printf("loop-alloc: drivetok exit %d; heap calls during %ld frame set(s) after start-up: %ld\n", rc, g_sets, calls);
   if (rc != 0) return 1;
   if (g_sets == 0) {
