@@ -61,6 +61,16 @@ void offset_bias(std::vector<float>* b, int heads, int levels, int points, int g
 
 }  // namespace
 
+ModelTensor to_model_tensor(const NamedTensor& t) {
+  ModelTensor m;
+  m.name = t.name;
+  m.dtype = DType::kF32;
+  for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
+  m.data.resize(t.data.size() * sizeof(float));
+  std::memcpy(m.data.data(), t.data.data(), m.data.size());
+  return m;
+}
+
 std::vector<NamedTensor> list_weights(const ModelConfig& cfg) {
   Lister lister;
   TokenizerWeights w;

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "quant/model_writer.h"
 #include "runtime/core/config.h"
 
 namespace dtrt {
@@ -17,6 +18,9 @@ struct NamedTensor {
 
 // Every weight the config needs (bind_tokenizer_weights order), seeded.
 std::vector<NamedTensor> make_seeded_weights(const ModelConfig& cfg, uint64_t seed);
+
+// An fp32 model-file tensor of a seeded weight (what tests and dt-fuzz-seeds write).
+ModelTensor to_model_tensor(const NamedTensor& t);
 
 // The weight list alone (names and shapes), e.g. for docs and dt-quant checks: the
 // tokenizer's, then the decoder's and heads' when the config has a decoder (dec_blocks > 0).

@@ -28,15 +28,9 @@ int main(int argc, char** argv) {
   c.n_cams = 1, c.img_h = 32, c.img_w = 32, c.vit_dim = 8, c.vit_depth = 3, c.vit_heads = 2, c.vit_mlp = 16;
   c.vit_out_idx[0] = 0, c.vit_out_idx[1] = 1, c.vit_out_idx[2] = 2;
   c.c_bev = 8, c.bev_h = c.bev_w = 32, c.tok_patch = 1, c.c_tok = 8, c.ffn_dim = 16;
+  c.dec_blocks = c.dec_dim = c.dec_heads = 0;  // tokenizer only: keeps the seed small
   std::vector<ModelTensor> ts;
-  for (const NamedTensor& t : make_seeded_weights(c, 1)) {
-    ModelTensor m;
-    m.name = t.name;
-    for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
-    m.data.assign(reinterpret_cast<const uint8_t*>(t.data.data()),
-                  reinterpret_cast<const uint8_t*>(t.data.data()) + t.data.size() * 4);
-    ts.push_back(m);
-  }
+  for (const NamedTensor& t : make_seeded_weights(c, 1)) ts.push_back(to_model_tensor(t));
   std::vector<uint8_t> bytes;
   Status s = serialize_model(c, ts, &bytes);
   if (!s.ok()) { std::fprintf(stderr, "%s\n", s.message); return 1; }

@@ -28,14 +28,7 @@ void make(Rt* s) {
   ModelConfig cfg;
   ASSERT_TRUE(preset_config("tiny", &cfg));
   std::vector<ModelTensor> ts;
-  for (const NamedTensor& t : make_seeded_weights(cfg, 5)) {
-    ModelTensor m;
-    m.name = t.name;
-    for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
-    m.data.resize(t.data.size() * sizeof(float));
-    std::memcpy(m.data.data(), t.data.data(), m.data.size());
-    ts.push_back(std::move(m));
-  }
+  for (const NamedTensor& t : make_seeded_weights(cfg, 5)) ts.push_back(to_model_tensor(t));
   std::vector<uint8_t> bytes;
   ASSERT_TRUE(serialize_model(cfg, ts, &bytes).ok());
   s->model.bytes.storage.assign(bytes.size() + 64, 0);

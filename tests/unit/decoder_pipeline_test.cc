@@ -35,12 +35,7 @@ std::unique_ptr<ModelBytes> tiny_model(Drop drop) {
   std::vector<ModelTensor> ts;
   for (const NamedTensor& t : make_seeded_weights(cfg, 5)) {
     if (drop(t.name)) continue;
-    ModelTensor m;
-    m.name = t.name;
-    for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
-    m.data.resize(t.data.size() * sizeof(float));
-    std::memcpy(m.data.data(), t.data.data(), m.data.size());
-    ts.push_back(std::move(m));
+    ts.push_back(to_model_tensor(t));
   }
   std::vector<uint8_t> bytes;
   Status st = serialize_model(cfg, ts, &bytes);

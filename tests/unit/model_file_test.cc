@@ -26,16 +26,6 @@ ModelConfig tiny_config() {
   return c;
 }
 
-ModelTensor to_model_tensor(const NamedTensor& t) {
-  ModelTensor m;
-  m.name = t.name;
-  m.dtype = DType::kF32;
-  for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
-  m.data.resize(t.data.size() * sizeof(float));
-  std::memcpy(m.data.data(), t.data.data(), m.data.size());
-  return m;
-}
-
 // Seeded tiny weights, computed once.
 const std::vector<ModelTensor>& tiny_tensors() {
   static const std::vector<ModelTensor> ts = [] {

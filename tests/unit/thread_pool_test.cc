@@ -65,14 +65,7 @@ TEST(ThreadPool, PooledTokenizerIsBitIdentical) {
   Rig rig;
   ASSERT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &rig).ok());
   std::vector<ModelTensor> f32;
-  for (const NamedTensor& t : make_seeded_weights(cfg, 3)) {
-    ModelTensor m;
-    m.name = t.name;
-    for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
-    m.data.resize(t.data.size() * 4);
-    std::memcpy(m.data.data(), t.data.data(), m.data.size());
-    f32.push_back(std::move(m));
-  }
+  for (const NamedTensor& t : make_seeded_weights(cfg, 3)) f32.push_back(to_model_tensor(t));
   std::vector<float> frame(static_cast<size_t>(cfg.n_cams) * 3 * cfg.img_h * cfg.img_w);
   ASSERT_TRUE(render_synthetic_frames(rig, cfg.img_h, cfg.img_w, 5, frame.data()).ok());
   ThreadPool pool(3);

@@ -52,14 +52,7 @@ const Fixture& fixture() {
     Fixture* x = new Fixture;
     EXPECT_TRUE(preset_config("tiny", &x->cfg));
     std::vector<ModelTensor> ts;
-    for (const NamedTensor& t : make_seeded_weights(x->cfg, 3)) {
-      ModelTensor m;
-      m.name = t.name;
-      for (int64_t d : t.shape) m.shape.push_back(static_cast<uint32_t>(d));
-      m.data.resize(t.data.size() * sizeof(float));
-      std::memcpy(m.data.data(), t.data.data(), m.data.size());
-      ts.push_back(std::move(m));
-    }
+    for (const NamedTensor& t : make_seeded_weights(x->cfg, 3)) ts.push_back(to_model_tensor(t));
     std::vector<uint8_t> bytes;
     Status st = serialize_model(x->cfg, ts, &bytes);
     EXPECT_TRUE(st.ok()) << st.message;
