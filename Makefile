@@ -31,8 +31,9 @@ WARN     := -Wall -Wextra -Wvla -Wshadow $(EXTRA_WARN)
 INCLUDES := -I. -isystem /usr/include/eigen3
 CXXFLAGS ?=
 CXXFLAGS += $(CXXSTD) $(OPT) -g $(WARN) $(INCLUDES) -MMD -MP
-# The runtime library: no exceptions, no RTTI, no global constructors, stricter warnings.
-RT_FLAGS := -fno-exceptions -fno-rtti -Wdouble-promotion -Wglobal-constructors
+# The runtime library: no exceptions, no RTTI, no global constructors, stricter warnings,
+# and no Eigen assertions (the runtime returns a Status; it never aborts the process).
+RT_FLAGS := -fno-exceptions -fno-rtti -Wdouble-promotion -Wglobal-constructors -DEIGEN_NO_DEBUG
 ifeq ($(findstring clang,$(shell $(CXX) --version 2>/dev/null)),)
 RT_FLAGS := $(filter-out -Wglobal-constructors,$(RT_FLAGS))
 endif
