@@ -86,15 +86,7 @@ def decoder_weight_shapes(cfg):
 
 
 def check_decoder_weights(weights, cfg):
-    errors = []
-    for name, shape in decoder_weight_shapes(cfg).items():
-        if name not in weights:
-            errors.append(f"missing tensor {name} (expected shape {shape})")
-        elif list(weights[name].shape) != shape:
-            errors.append(f"tensor {name} has shape {list(weights[name].shape)}, config needs {shape}")
-    if errors:
-        more = f" (and {len(errors) - 10} more)" if len(errors) > 10 else ""
-        raise ValueError("decoder weights do not match the config:\n  " + "\n  ".join(errors[:10]) + more)
+    enc.check_shapes(weights, decoder_weight_shapes(cfg), "decoder weights")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -168,17 +168,23 @@ def weight_shapes(cfg):
     return s
 
 
-def check_weights(weights, cfg):
-    """Raise ValueError naming every missing or misshaped weight (extra tensors are ignored)."""
+def check_shapes(weights, shapes, what="weights"):
+    """Raise ValueError naming every tensor of `shapes` (name -> shape) that `weights` lacks
+    or holds with another shape (extra tensors are ignored)."""
     errors = []
-    for name, shape in weight_shapes(cfg).items():
+    for name, shape in shapes.items():
         if name not in weights:
             errors.append(f"missing tensor {name} (expected shape {shape})")
         elif list(weights[name].shape) != shape:
             errors.append(f"tensor {name} has shape {list(weights[name].shape)}, config needs {shape}")
     if errors:
         more = f" (and {len(errors) - 10} more)" if len(errors) > 10 else ""
-        raise ValueError("weights do not match the config:\n  " + "\n  ".join(errors[:10]) + more)
+        raise ValueError(f"{what} do not match the config:\n  " + "\n  ".join(errors[:10]) + more)
+
+
+def check_weights(weights, cfg):
+    """Raise ValueError naming every missing or misshaped weight (extra tensors are ignored)."""
+    check_shapes(weights, weight_shapes(cfg))
 
 
 # ---------------------------------------------------------------------------------------------
