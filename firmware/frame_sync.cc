@@ -1,10 +1,21 @@
 #include "firmware/frame_sync.h"
 
-#include <poll.h>
-
 namespace dtrt {
 
-Status FrameSync::init(CameraSource* const* cams, uint32_t n_cams, const SyncOptions& opts) {
+namespace {
+class RealSyncClock final : public SyncClock {
+ public:
+  uint64_t now_ns() override { return monotonic_ns(); }
+  void wait(pollfd* fds, nfds_t n, int timeout_ms) override { ::poll(n ? fds : nullptr, n, timeout_ms); }
+};
+RealSyncClock g_real_clock;  // stateless: one instance serves every sync
+}  // namespace
+
+SyncClock* real_sync_clock() { return &g_real_clock; }
+
+Status FrameSync::init(CameraSource* const* cams, uint32_t n_cams, const SyncOptions& opts,
+                       SyncClock* clock) {
+  if (!clock) return make_status(StatusCode::kInvalidArgument, "frame sync: no clock");
   if (!cams || n_cams == 0 || n_cams > kMaxCams)
     return make_status(StatusCode::kInvalidArgument, "frame sync: %u cameras (1..%u)", n_cams, kMaxCams);
   if (opts.deadline_ns == 0 || opts.window_ns == 0)
@@ -17,6 +28,7 @@ Status FrameSync::init(CameraSource* const* cams, uint32_t n_cams, const SyncOpt
   }
   n_ = n_cams;
   opts_ = opts;
+  clock_ = clock;
   return Status::Ok();
 }
 
@@ -28,12 +40,29 @@ bool FrameSync::needs_frame(uint32_t c, uint64_t t_fresh, uint64_t t_max) const 
   return ts < t_fresh || ts + opts_.window_ns < t_max;
 }
 
+int FrameSync::best_group(uint64_t t_fresh, uint64_t* t_ref) const {
+  int best = -1;
+  *t_ref = 0;
+  for (uint32_t a = 0; a < n_; ++a) {
+    if (!have_[a] || cams_[a]->on_demand() || cand_[a].timestamp_ns < t_fresh) continue;
+    const uint64_t ta = cand_[a].timestamp_ns;
+    int count = 0;
+    for (uint32_t b = 0; b < n_; ++b) {
+      if (!have_[b] || cams_[b]->on_demand() || cand_[b].timestamp_ns < t_fresh) continue;
+      const uint64_t tb = cand_[b].timestamp_ns;
+      if (tb <= ta && tb + opts_.window_ns >= ta) ++count;
+    }
+    if (count > best || (count == best && ta > *t_ref)) best = count, *t_ref = ta;
+  }
+  return best;
+}
+
 void FrameSync::collect(FrameSet* set, const volatile sig_atomic_t* stop) {
   set->valid = set->ended = set->failed = 0;
   set->stopped = false;
   set->t_first = set->t_last = 0;
   set->first_error = Status::Ok();
-  const uint64_t t0 = monotonic_ns();
+  const uint64_t t0 = clock_->now_ns();
   set->started_ns = t0;
   const uint64_t deadline = t0 + opts_.deadline_ns;
   const uint64_t t_fresh = t0 > opts_.window_ns ? t0 - opts_.window_ns : 0;
@@ -61,7 +90,20 @@ void FrameSync::collect(FrameSet* set, const volatile sig_atomic_t* stop) {
         const FrameWait r = cams_[c]->next_frame(0, &f, &err);
         if (r == FrameWait::kFrame) {
           if (have_[c]) {
-            cams_[c]->release(cand_[c]);
+            // A newer frame replaces the candidate unless that shrinks the best group the
+            // set could close with: a camera out of phase with the rest must not drag
+            // an aligned group apart, frame by frame, until the deadline.
+            uint64_t t_ref;
+            const int before = best_group(t_fresh, &t_ref);
+            const CameraFrame old = cand_[c];
+            cand_[c] = f;
+            if (best_group(t_fresh, &t_ref) < before) {
+              cand_[c] = old;
+              cams_[c]->release(f);
+              ++cams_[c]->stats.dropped;
+              continue;
+            }
+            cams_[c]->release(old);
             ++cams_[c]->stats.dropped;
           }
           cand_[c] = f;
@@ -88,7 +130,7 @@ void FrameSync::collect(FrameSet* set, const volatile sig_atomic_t* stop) {
       set->stopped = true;
       break;
     }
-    const uint64_t now = monotonic_ns();
+    const uint64_t now = clock_->now_ns();
     if (now >= deadline) break;
     // Wait for any camera that still needs a frame, at most until the deadline.
     pollfd fds[kMaxCams];
@@ -108,24 +150,13 @@ void FrameSync::collect(FrameSet* set, const volatile sig_atomic_t* stop) {
       }
     }
     const int ms = wake > now ? static_cast<int>((wake - now + 999999) / 1000000) : 0;
-    ::poll(nf ? fds : nullptr, nf, ms);  // EINTR: go round, the stop flag is checked above
+    clock_->wait(fds, nf, ms);  // EINTR: go round, the stop flag is checked above
   }
 
   // Choose the set: on-demand frames always; of the live ones, the largest group within
   // one window (ties: the newest group).
   uint64_t t_ref = 0;
-  int best = -1;
-  for (uint32_t a = 0; a < n_; ++a) {
-    if (!have_[a] || cams_[a]->on_demand() || cand_[a].timestamp_ns < t_fresh) continue;
-    const uint64_t ta = cand_[a].timestamp_ns;
-    int count = 0;
-    for (uint32_t b = 0; b < n_; ++b) {
-      if (!have_[b] || cams_[b]->on_demand() || cand_[b].timestamp_ns < t_fresh) continue;
-      const uint64_t tb = cand_[b].timestamp_ns;
-      if (tb <= ta && tb + opts_.window_ns >= ta) ++count;
-    }
-    if (count > best || (count == best && ta > t_ref)) best = count, t_ref = ta;
-  }
+  const int best = best_group(t_fresh, &t_ref);
   bool first = true;
   for (uint32_t c = 0; c < n_; ++c) {
     if (!have_[c]) continue;
@@ -145,7 +176,7 @@ void FrameSync::collect(FrameSet* set, const volatile sig_atomic_t* stop) {
     first = false;
     have_[c] = false;
   }
-  set->closed_ns = monotonic_ns();
+  set->closed_ns = clock_->now_ns();
 }
 
 void FrameSync::release(FrameSet* set) {

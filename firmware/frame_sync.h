@@ -18,6 +18,8 @@
 // to the deadline (or to an fd-less source's next due frame), EINTR retried, a stop
 // request (SIGINT) honoured between polls.
 #pragma once
+#include <poll.h>
+
 #include <csignal>
 #include <cstdint>
 
@@ -30,6 +32,17 @@ struct SyncOptions {
   uint64_t window_ns = 40000000;     // 40 ms: a little more than one period at 30 fps
   uint64_t deadline_ns = 200000000;  // 200 ms after the set starts
 };
+
+// The sync's view of time: the real one (CLOCK_MONOTONIC and poll()) unless a test
+// supplies a simulated one, so the policy can be checked exactly, whatever the load.
+class SyncClock {
+ public:
+  virtual ~SyncClock() = default;
+  virtual uint64_t now_ns() = 0;
+  // Waits until a descriptor is readable or timeout_ms has passed (EINTR may cut it short).
+  virtual void wait(pollfd* fds, nfds_t n, int timeout_ms) = 0;
+};
+SyncClock* real_sync_clock();
 
 struct FrameSet {
   uint32_t valid = 0;               // bit c: frames[c] is this set's frame of camera c
@@ -44,8 +57,9 @@ struct FrameSet {
 
 class FrameSync {
  public:
-  // The sources must be started and outlive the sync.
-  Status init(CameraSource* const* cams, uint32_t n_cams, const SyncOptions& opts);
+  // The sources (and the clock, when given) must be started and outlive the sync.
+  Status init(CameraSource* const* cams, uint32_t n_cams, const SyncOptions& opts,
+              SyncClock* clock = real_sync_clock());
   // Collects one set. Returns within the deadline (plus one on-demand render).
   void collect(FrameSet* set, const volatile sig_atomic_t* stop = nullptr);
   // Gives the set's frames back to their sources (set->valid keeps saying who delivered).
@@ -56,8 +70,12 @@ class FrameSync {
 
  private:
   bool needs_frame(uint32_t c, uint64_t t_fresh, uint64_t t_max) const;
+  // Size of the largest group of fresh live candidates within one window (-1: none) and,
+  // in *t_ref, its newest timestamp (ties: the newest group).
+  int best_group(uint64_t t_fresh, uint64_t* t_ref) const;
 
   CameraSource* cams_[kMaxCams] = {};
+  SyncClock* clock_ = nullptr;
   uint32_t n_ = 0;
   SyncOptions opts_;
   CameraFrame cand_[kMaxCams];

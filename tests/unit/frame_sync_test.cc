@@ -1,4 +1,6 @@
-// Frame sync (firmware/frame_sync.h) on scripted cameras with exact capture times:
+// Frame sync (firmware/frame_sync.h) on scripted cameras with exact capture times, on a
+// simulated clock (waiting advances it to the wake-up time), so every timing below is
+// exact and no check depends on how loaded the machine is:
 // aligned sets, a stalled camera left out at the deadline, all cameras stalled (returns
 // at the deadline, no set), stale frames dropped for newer ones, the largest group within
 // one window when phases drift apart, end of stream, stop requests.
@@ -12,12 +14,28 @@
 namespace dtrt {
 namespace {
 
+constexpr uint64_t kMs = 1000000;
+
+// Time passes only while the sync waits; the scripted cameras have no descriptors.
+class SimClock final : public SyncClock {
+ public:
+  uint64_t now_ns() override { return now_; }
+  void wait(pollfd*, nfds_t n, int timeout_ms) override {
+    EXPECT_EQ(n, 0u) << "scripted cameras have no descriptor to poll";
+    now_ += static_cast<uint64_t>(timeout_ms) * kMs;
+    ++waits;
+  }
+  uint64_t now_ = 1000 * kMs;
+  int waits = 0;
+};
+
 // A free-running camera: frame k is captured (and ready) at t0 + phase + k·period; it
 // stops after `stall_after` frames. No descriptor: the sync sleeps to next_ready_ns().
 class ScriptedCamera final : public CameraSource {
  public:
-  ScriptedCamera(uint64_t t0, uint64_t phase_ns, uint64_t period_ns, uint64_t stall_after = UINT64_MAX)
-      : t0_(t0 + phase_ns), period_(period_ns), stall_after_(stall_after) {
+  ScriptedCamera(SimClock* clock, uint64_t t0, uint64_t phase_ns, uint64_t period_ns,
+                 uint64_t stall_after = UINT64_MAX)
+      : clock_(clock), t0_(t0 + phase_ns), period_(period_ns), stall_after_(stall_after) {
     layout_.width = 8, layout_.height = 2, layout_.stride[0] = 16;
   }
   Status open() override { return Status::Ok(); }
@@ -25,7 +43,7 @@ class ScriptedCamera final : public CameraSource {
   Status start() override { return Status::Ok(); }
   FrameWait next_frame(uint64_t, CameraFrame* f, Status*) override {
     if (ended_) return FrameWait::kEnd;
-    const uint64_t now = monotonic_ns();
+    const uint64_t now = clock_->now_ns();
     if (next_ >= stall_after_ || now < t0_ + next_ * period_) return FrameWait::kTimeout;
     f->timestamp_ns = t0_ + next_ * period_;
     f->sequence = next_++;
@@ -43,25 +61,25 @@ class ScriptedCamera final : public CameraSource {
 
  private:
   ImageLayout layout_;
+  SimClock* clock_;
   uint64_t t0_, period_, stall_after_, next_ = 0;
 };
 
-constexpr uint64_t kMs = 1000000;
-
 struct Rig3 {
+  SimClock clock;
   std::vector<std::unique_ptr<ScriptedCamera>> cams;
   CameraSource* ptrs[kMaxCams];
   FrameSync sync;
   Rig3(std::initializer_list<uint64_t> phases_ms, uint64_t period_ms, SyncOptions o,
        std::vector<uint64_t> stall = {}) {
-    const uint64_t t0 = monotonic_ns();
+    const uint64_t t0 = clock.now_ns();
     size_t i = 0;
     for (uint64_t p : phases_ms) {
-      cams.emplace_back(new ScriptedCamera(t0, p * kMs, period_ms * kMs, i < stall.size() ? stall[i] : UINT64_MAX));
+      cams.emplace_back(new ScriptedCamera(&clock, t0, p * kMs, period_ms * kMs, i < stall.size() ? stall[i] : UINT64_MAX));
       ptrs[i] = cams.back().get();
       ++i;
     }
-    EXPECT_TRUE(sync.init(ptrs, static_cast<uint32_t>(cams.size()), o).ok());
+    EXPECT_TRUE(sync.init(ptrs, static_cast<uint32_t>(cams.size()), o, &clock).ok());
   }
 };
 
@@ -93,9 +111,9 @@ TEST(FrameSync, StalledCameraIsInvalidAtTheDeadline) {
   for (int i = 0; i < 3; ++i) {
     r.sync.collect(&s);
     EXPECT_EQ(s.valid, 5u) << "camera 1 must be left out, the others kept";
-    const double took_ms = static_cast<double>(s.closed_ns - s.started_ns) * 1e-6;
-    EXPECT_GE(took_ms, 59.0);   // waited for camera 1 up to the deadline…
-    EXPECT_LT(took_ms, 120.0);  // …and not (much) past it
+    // Waited for camera 1 up to the deadline (poll's 1 ms granularity), not past it.
+    EXPECT_GE(s.closed_ns - s.started_ns, 60 * kMs);
+    EXPECT_LE(s.closed_ns - s.started_ns, 61 * kMs);
     r.sync.release(&s);
   }
 }
@@ -103,21 +121,21 @@ TEST(FrameSync, StalledCameraIsInvalidAtTheDeadline) {
 TEST(FrameSync, AllCamerasStalledReturnsAtTheDeadlineWithNoSet) {
   Rig3 r({0, 0, 0}, 10, opts(15, 50), {0, 0, 0});
   FrameSet s;
-  const uint64_t t0 = monotonic_ns();
+  const uint64_t t0 = r.clock.now_ns();
   r.sync.collect(&s);
-  const double took_ms = static_cast<double>(monotonic_ns() - t0) * 1e-6;
   EXPECT_EQ(s.valid, 0u);
-  EXPECT_GE(took_ms, 49.0);
-  EXPECT_LT(took_ms, 110.0);
+  EXPECT_GE(r.clock.now_ns() - t0, 50 * kMs);
+  EXPECT_LE(r.clock.now_ns() - t0, 51 * kMs);
 }
 
 TEST(FrameSync, StaleFramesAreDroppedForTheNewest) {
   // Cameras have been running for 100 ms before the first set: 10 frames wait in each.
-  const uint64_t t0 = monotonic_ns() - 100 * kMs;
-  ScriptedCamera a(t0, 0, 10 * kMs), b(t0, 3 * kMs, 10 * kMs);
+  SimClock clock;
+  const uint64_t t0 = clock.now_ns() - 100 * kMs;
+  ScriptedCamera a(&clock, t0, 0, 10 * kMs), b(&clock, t0, 3 * kMs, 10 * kMs);
   CameraSource* ptrs[2] = {&a, &b};
   FrameSync sync;
-  ASSERT_TRUE(sync.init(ptrs, 2, opts(12, 100)).ok());
+  ASSERT_TRUE(sync.init(ptrs, 2, opts(12, 100), &clock).ok());
   FrameSet s;
   sync.collect(&s);
   EXPECT_EQ(s.valid, 3u);
@@ -139,6 +157,21 @@ TEST(FrameSync, DriftedPhasesKeepTheLargestGroupInOneWindow) {
     r.sync.collect(&s);
     EXPECT_EQ(s.valid, 3u) << "set " << i;
     EXPECT_LE(s.t_last - s.t_first, 5 * kMs);
+    EXPECT_GE(s.closed_ns - s.started_ns, 60 * kMs);  // camera 2 was waited for, to the deadline
+    r.sync.release(&s);
+  }
+}
+
+TEST(FrameSync, CamerasBehindTheNewestCatchUpToIt) {
+  // Camera 2 runs 7 ms behind the others, window 5 ms: the first frames of cameras 0 and 1
+  // are too old for camera 2's, so both take their next frames and all three fit.
+  Rig3 r({0, 1, 7}, 10, opts(5, 60));
+  FrameSet s;
+  for (int i = 0; i < 3; ++i) {
+    r.sync.collect(&s);
+    EXPECT_EQ(s.valid, 7u) << "set " << i;
+    EXPECT_LE(s.t_last - s.t_first, 5 * kMs);
+    EXPECT_LT(s.closed_ns - s.started_ns, 60 * kMs);
     r.sync.release(&s);
   }
 }
@@ -155,19 +188,22 @@ TEST(FrameSync, EndedStreamsAndStopRequests) {
 
   Rig3 q({0}, 10, opts(15, 500), {0});
   volatile sig_atomic_t stop = 1;
-  const uint64_t t0 = monotonic_ns();
   q.sync.collect(&s, &stop);
   EXPECT_TRUE(s.stopped);
-  EXPECT_LT(monotonic_ns() - t0, 400 * kMs);
+  EXPECT_EQ(s.valid, 0u);
+  EXPECT_EQ(q.clock.waits, 0);  // the stop request is honoured before any wait
 }
 
 TEST(FrameSync, RejectsBadOptions) {
-  ScriptedCamera a(monotonic_ns(), 0, kMs);
+  SimClock clock;
+  ScriptedCamera a(&clock, clock.now_ns(), 0, kMs);
   CameraSource* p[1] = {&a};
   FrameSync sync;
-  EXPECT_FALSE(sync.init(p, 0, SyncOptions()).ok());
-  EXPECT_FALSE(sync.init(p, 1, opts(0, 10)).ok());
-  EXPECT_TRUE(sync.init(p, 1, opts(1, 10)).ok());
+  EXPECT_FALSE(sync.init(p, 0, SyncOptions(), &clock).ok());
+  EXPECT_FALSE(sync.init(p, 1, opts(0, 10), &clock).ok());
+  EXPECT_FALSE(sync.init(p, 1, opts(1, 10), nullptr).ok());
+  EXPECT_TRUE(sync.init(p, 1, opts(1, 10), &clock).ok());
+  EXPECT_TRUE(sync.init(p, 1, opts(1, 10)).ok());  // the real clock by default
 }
 
 }  // namespace
