@@ -16,7 +16,10 @@ check() {  # check NAME COMMAND...
     passed=$((passed + 1)); printf 'PASS  %-34s (%ds)  %s\n' "$name" $((SECONDS - t0)) "$(tail -n 1 "$log/out")"
   else
     failed=$((failed + 1)); failed_names+=("$name")
-    printf 'FAIL  %-34s (%ds)\n' "$name" $((SECONDS - t0)); sed 's/^/      /' "$log/out" | tail -n 40
+    printf 'FAIL  %-34s (%ds)\n' "$name" $((SECONDS - t0))
+    # The failing lines first (a CI log may keep only the start of a long report), then the end.
+    grep -E -m 20 '\.(cc|cpp|h|py|sh):[0-9]+.*([Ff]ailure|[Ee]rror)|^\[  FAILED|^FAIL|Error|error:' "$log/out" | sed 's/^/    ! /'
+    sed 's/^/      /' "$log/out" | tail -n 40
   fi
 }
 

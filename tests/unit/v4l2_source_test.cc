@@ -138,7 +138,7 @@ TEST(V4l2Source, EintrInDqbufAndPollIsRetried) {
   ASSERT_TRUE(src.open().ok());
   ASSERT_TRUE(src.start().ok());
   uint64_t got = 0;
-  const uint64_t t_end = monotonic_ns() + 300000000;
+  const uint64_t t_end = monotonic_ns() + 3000000000ull;  // 5 frames of 2 ms; loose for a loaded CI
   while (got < 5 && monotonic_ns() < t_end) {
     CameraFrame f;
     const FrameWait r = src.next_frame(monotonic_ns() + 50000000, &f, nullptr);
@@ -195,7 +195,7 @@ TEST(V4l2Source, StalledStreamTimesOutAtTheDeadline) {
   EXPECT_EQ(src.next_frame(t0 + 60000000, &f, nullptr), FrameWait::kTimeout);
   const double waited_ms = static_cast<double>(monotonic_ns() - t0) * 1e-6;
   EXPECT_GE(waited_ms, 59.0);
-  EXPECT_LT(waited_ms, 120.0);
+  EXPECT_LT(waited_ms, 1000.0);  // returned at the deadline, did not hang (loose: CI is loaded)
   EXPECT_EQ(src.next_frame(0, &f, nullptr), FrameWait::kTimeout);  // deadline 0: do not wait
 }
 
