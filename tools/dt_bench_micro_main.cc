@@ -1,7 +1,7 @@
 // dt-bench-micro: Google Benchmark micro benchmarks of the hot kernels, every kernel set
 // this CPU runs (scalar, x86-avx2, x86-avx512 / arm-neon), at the ecu shapes:
 //   Linear f32 / bf16 / int8 at the ViT fc1 shape (M=256 rows of 4224, K=384, N=1536),
-//   one attention head (704 tokens, hd 64), softmax rows, GELU, LayerNorm, MSDA (64 cells).
+//   one attention head (704 tokens, hd 64; fp32 and int8), softmax rows, GELU, LayerNorm, MSDA (64 cells).
 // Counters: items = multiply-adds (or elements), so "items/s" ×2 is GOP/s for the GEMMs.
 //   dt-bench-micro [--benchmark_filter=REGEX] [--benchmark_format=json]
 // Built without Google Benchmark, it prints a note and exits 0: on non-x86 targets unless
@@ -67,14 +67,15 @@ void linear_s8(benchmark::State& st, const kern::KernelSet* ks) {
                   kern::Act::kNone, nullptr, 0, pack.p);
   st.SetItemsProcessed(st.iterations() * kM * kK * kN);
 }
-void attention(benchmark::State& st, const kern::KernelSet* ks) {
+// One ViT head, fp32 (kern::attention_f32) or int8 (kern::attention_s8, quantisation included).
+void attention(benchmark::State& st, const kern::KernelSet* ks, bool s8) {
   const int64_t n = 704, hd = 64, ld = 3 * 384;
   auto qkv = rnd(n * ld, 4);
   std::vector<float> o(n * 384);
-  Buf scratch(kern::attention_scratch_bytes(n, hd));
+  Buf scratch(s8 ? kern::attention_s8_scratch_bytes(n, hd) : kern::attention_scratch_bytes(n, hd));
   for (auto _ : st)
-    kern::attention_f32(*ks, qkv.data(), ld, qkv.data() + 384, ld, qkv.data() + 768, ld, n, n, hd, 0.125f, scratch.p,
-                        o.data(), 384);
+    (s8 ? kern::attention_s8 : kern::attention_f32)(*ks, qkv.data(), ld, qkv.data() + 384, ld, qkv.data() + 768, ld,
+                                                    n, n, hd, 0.125f, scratch.p, o.data(), 384);
   st.SetItemsProcessed(st.iterations() * 2 * n * n * hd);
 }
 void softmax(benchmark::State& st, const kern::KernelSet* ks) {
@@ -118,13 +119,14 @@ void register_all() {
     auto* b1 = benchmark::RegisterBenchmark((p + "/linear_f32/256x384x1536").c_str(), linear_f32, ks);
     auto* b2 = benchmark::RegisterBenchmark((p + "/linear_bf16/256x384x1536").c_str(), linear_bf16, ks);
     auto* b3 = benchmark::RegisterBenchmark((p + "/linear_s8/256x384x1536").c_str(), linear_s8, ks);
-    auto* b4 = benchmark::RegisterBenchmark((p + "/attention/704x64").c_str(), attention, ks);
+    auto* b4 = benchmark::RegisterBenchmark((p + "/attention/704x64").c_str(), attention, ks, false);
+    auto* b5 = benchmark::RegisterBenchmark((p + "/attention_s8/704x64").c_str(), attention, ks, true);
     benchmark::RegisterBenchmark((p + "/softmax/64x704").c_str(), softmax, ks);
     benchmark::RegisterBenchmark((p + "/gelu/98304").c_str(), gelu, ks);
     benchmark::RegisterBenchmark((p + "/layernorm/64x384").c_str(), layernorm, ks);
     benchmark::RegisterBenchmark((p + "/msda/64cells").c_str(), msda, ks);
     if (slow)
-      for (auto* b : {b1, b2, b3, b4}) b->Iterations(1);
+      for (auto* b : {b1, b2, b3, b4, b5}) b->Iterations(1);
   }
 }
 

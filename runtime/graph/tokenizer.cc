@@ -22,6 +22,13 @@ using ref::Act;
 
 int64_t chunks(int64_t n, int64_t size) { return (n + size - 1) / size; }
 
+// Per-worker floats of one ViT attention head: fp32 or int8 (a block whose qkv projection
+// is int8 runs its attention in int8, runtime/kernels/ref/attention.h), whichever is larger.
+int64_t vit_attention_floats(int64_t np, int64_t hd) {
+  const size_t f = kern::attention_scratch_bytes(np, hd), q = kern::attention_s8_scratch_bytes(np, hd);
+  return static_cast<int64_t>((f > q ? f : q) / sizeof(float)) + 16;
+}
+
 // Counts the Linear rows and the largest K of a config while walking its weights (plan()).
 class LinearCounter final : public WeightBinder {
  public:
@@ -138,7 +145,7 @@ Status Tokenizer::build_graph() {
   for (uint32_t i = 0; i < c.vit_depth; ++i) {
     std::snprintf(name, sizeof name, "vit.block%u", i);
     const int y = mem_.add(name, cams, hp, wp, d);
-    const int64_t attn = static_cast<int64_t>(kern::attention_scratch_bytes(np, d / c.vit_heads) / sizeof(float)) + 16;
+    const int64_t attn = vit_attention_floats(np, d / c.vit_heads);
     const size_t scratch = static_cast<size_t>(T * 4 * d + W * (kRows * (2 * d + c.vit_mlp) + attn));
     add_node(Op::kVitBlock, x, -1, y, scratch, static_cast<int>(i));
     for (int k = 0; k < 3; ++k)
@@ -490,7 +497,7 @@ void Tokenizer::exec_vit_block(const Node& n) {
   float* qkv = f(n.scratch);     // [T][3d]
   float* ao = qkv + T * 3 * d;   // [T][d]
   float* per_worker = ao + T * d;
-  const int64_t attn = static_cast<int64_t>(kern::attention_scratch_bytes(np, hd) / sizeof(float)) + 16;
+  const int64_t attn = vit_attention_floats(np, hd);
   const int64_t slice = kRows * (2 * d + mlp) + attn;  // per worker: ln, hid, tmp, attention scratch
   const int row_tasks = static_cast<int>(chunks(T, kRows));
   parallel(row_tasks, [&](int t, int wk) {
@@ -505,8 +512,9 @@ void Tokenizer::exec_vit_block(const Node& n) {
     float* sc = per_worker + wk * slice + kRows * (2 * d + mlp);
     void* scratch = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(sc) + 63) / 64 * 64);
     const float* base = qkv + cam * np * 3 * d + h * hd;
-    kern::attention_f32(*ks_, base, 3 * d, base + d, 3 * d, base + 2 * d, 3 * d, np, np, hd, scale, scratch,
-                        ao + cam * np * d + h * hd, d);
+    auto attention = bw.qkv.dtype == DType::kI8 ? kern::attention_s8 : kern::attention_f32;
+    attention(*ks_, base, 3 * d, base + d, 3 * d, base + 2 * d, 3 * d, np, np, hd, scale, scratch,
+              ao + cam * np * d + h * hd, d);
   });
   parallel(row_tasks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;

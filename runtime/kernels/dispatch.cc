@@ -4,6 +4,7 @@
 
 #include <cstring>
 
+#include "runtime/kernels/ref/attention.h"
 #include "runtime/kernels/ref/norm_act.h"
 
 #if defined(__x86_64__) || defined(__i386__)
@@ -47,18 +48,11 @@ void s_gemm_nn_f32(const float* a, int64_t M, int64_t K, int64_t lda, const floa
     }
   }
 }
-void s_softmax_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
-  for (int64_t r = 0; r < rows; ++r) {
-    float* xr = x + r * ld;
-    if (scale != 1.0f)
-      for (int64_t i = 0; i < n; ++i) xr[i] *= scale;
-    ref::softmax_f32(xr, 1, n);
-  }
-}
 
 const KernelSet kScalar = {
-    "scalar",        s_linear_f32,       s_linear_bf16,     s_linear_s8,  s_gemm_nn_f32, s_softmax_f32,
+    "scalar",        s_linear_f32,       s_linear_bf16,     s_linear_s8,  s_gemm_nn_f32, ref::softmax_rows_f32,
     ref::gelu_f32,   ref::layernorm_f32, ref::add_f32,      ref::msda_hm_f32,
+    ref::exp_rows_f32, ref::quantize_rows_s8,
 };
 
 const KernelSet* g_active = nullptr;  // constant-initialised: no global constructor
@@ -187,6 +181,94 @@ void attention_f32(const KernelSet& ks, const float* q, int64_t ldq, const float
     ks.linear_f32(q + i * ldq, m, hd, ldq, k, ldk, nullptr, nk, s, nk, Act::kNone, pack);
     ks.softmax_f32(s, m, nk, nk, scale);
     ks.linear_f32(s, m, nk, nk, vt, nk, nullptr, hd, out + i * ldo, ldo, Act::kNone, pack);
+  }
+}
+
+namespace {
+struct S8AttnScratch {  // the layout of attention_s8's scratch, 64-byte aligned parts
+  float* s;        // [B][nk]      scores, then exponentials
+  float* vt;       // [hd][nk]     values transposed
+  int8_t* kq;      // [nk][hd]     keys, per-row int8
+  int8_t* vq;      // [hd + 1][nk] values transposed, per-channel int8; row hd all ones (Σ pq)
+  float* sk;       // [nk]         key scales
+  float* deq_s;    // [nk]         sq · sk
+  int32_t* ksum;   // [nk]         Σ_d kq (the u8×s8 kernels' offset correction)
+  float* deq_v;    // [hd + 1]     value scales, 1 for the ones row
+  int32_t* vsum;   // [hd + 1]
+  float* qs;       // [B]          per-row query scales of a block
+  float* o;        // [B][hd + 1]
+  void* pack;      // linear_pack_bytes(max(nk, hd))
+  size_t bytes;
+};
+S8AttnScratch s8_attn_layout(void* base, int64_t nk, int64_t hd) {
+  constexpr int64_t B = ref::kAttnBlockS8;
+  size_t at = 0;
+  auto take = [&](size_t bytes) {
+    const size_t p = at;
+    at += (bytes + 63) / 64 * 64;
+    return base ? static_cast<uint8_t*>(base) + p : nullptr;  // null base: sizes only
+  };
+  const size_t f = sizeof(float), n = static_cast<size_t>(nk), h = static_cast<size_t>(hd);
+  S8AttnScratch l;
+  l.s = reinterpret_cast<float*>(take(B * n * f));
+  l.vt = reinterpret_cast<float*>(take(h * n * f));
+  l.kq = reinterpret_cast<int8_t*>(take(n * h));
+  l.vq = reinterpret_cast<int8_t*>(take((h + 1) * n));
+  l.sk = reinterpret_cast<float*>(take(n * f));
+  l.deq_s = reinterpret_cast<float*>(take(n * f));
+  l.ksum = reinterpret_cast<int32_t*>(take(n * 4));
+  l.deq_v = reinterpret_cast<float*>(take((h + 1) * f));
+  l.vsum = reinterpret_cast<int32_t*>(take((h + 1) * 4));
+  l.qs = reinterpret_cast<float*>(take(B * f));
+  l.o = reinterpret_cast<float*>(take(B * (h + 1) * f));
+  l.pack = take(linear_pack_bytes(nk > hd ? nk : hd));
+  l.bytes = at + 64;
+  return l;
+}
+}  // namespace
+
+size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd) { return s8_attn_layout(nullptr, nk, hd).bytes; }
+
+// Keys and values are quantised once per head, queries per block of kAttnBlockS8; both
+// products run as int8 Linears (keys' and transposed values' rows are the weights). A row
+// of ones appended to the values makes the second product also return Σ_j pq_ij, the
+// normaliser, from the same integer sums.
+void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
+                  int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
+                  int64_t ldo) {
+  if (nk == 0) {
+    for (int64_t r = 0; r < nq; ++r)
+      for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
+    return;
+  }
+  constexpr int64_t B = ref::kAttnBlockS8;
+  const S8AttnScratch l = s8_attn_layout(scratch, nk, hd);
+  ks.quantize_rows_s8(k, nk, hd, ldk, l.kq, hd, l.sk);
+  ref::weight_row_sums_s8(l.kq, nk, hd, l.ksum);
+  for (int64_t j = 0; j < nk; ++j)
+    for (int64_t d = 0; d < hd; ++d) l.vt[d * nk + j] = v[j * ldv + d];
+  ks.quantize_rows_s8(l.vt, hd, nk, nk, l.vq, nk, l.deq_v);
+  for (int64_t j = 0; j < nk; ++j) l.vq[hd * nk + j] = 1;
+  l.deq_v[hd] = 1.0f;
+  ref::weight_row_sums_s8(l.vq, hd + 1, nk, l.vsum);
+  for (int64_t b0 = 0; b0 < nq; b0 += B) {
+    const int64_t m = nq - b0 < B ? nq - b0 : B;
+    const float* qb = q + b0 * ldq;
+    ks.quantize_rows_s8(qb, m, hd, ldq, nullptr, 0, l.qs);
+    float sq = 0.0f;
+    for (int64_t i = 0; i < m; ++i) sq = l.qs[i] > sq ? l.qs[i] : sq;
+    if (!(sq > 0.0f)) sq = 1.0f;
+    for (int64_t j = 0; j < nk; ++j) l.deq_s[j] = sq * l.sk[j];
+    ks.linear_s8(qb, m, hd, ldq, sq, l.kq, l.deq_s, l.ksum, nullptr, nk, l.s, nk, Act::kNone, nullptr, 0.0f, l.pack);
+    ks.exp_rows_f32(l.s, m, nk, nk, scale);
+    ks.linear_s8(l.s, m, nk, nk, 1.0f / 127.0f, l.vq, l.deq_v, l.vsum, nullptr, hd + 1, l.o, hd + 1, Act::kNone,
+                 nullptr, 0.0f, l.pack);
+    for (int64_t i = 0; i < m; ++i) {
+      const float* o = l.o + i * (hd + 1);
+      float* y = out + (b0 + i) * ldo;
+      const float inv = o[hd] > 0.0f ? 1.0f / o[hd] : 0.0f;
+      for (int64_t d = 0; d < hd; ++d) y[d] = o[hd] > 0.0f ? o[d] * inv : 0.0f;
+    }
   }
 }
 

@@ -52,6 +52,11 @@ struct KernelSet {
   void (*msda_hm_f32)(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& levels, int64_t heads,
                       int64_t hd, const float* loc, const float* aw, int64_t nq, int64_t P, float* out,
                       bool accumulate);
+  // Row exponentials before softmax's normalisation (ref::exp_rows_f32) and symmetric
+  // per-row int8 quantisation (ref::quantize_rows_s8): the int8 attention's row kernels.
+  void (*exp_rows_f32)(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
+  void (*quantize_rows_s8)(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq,
+                           float* scale);
 };
 
 // The active set (selects "auto" on first use).
@@ -70,6 +75,12 @@ size_t attention_scratch_bytes(int64_t nk, int64_t hd);
 void attention_f32(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                    int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                    int64_t ldo);
+// The same head in int8 (semantics: ref::attention_head_s8, runtime/kernels/ref/attention.h),
+// both products through ks.linear_s8. scratch: attention_s8_scratch_bytes(nk, hd).
+size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd);
+void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
+                  int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
+                  int64_t ldo);
 
 // The per-ISA tables (defined in their own files; null when not built for this target).
 const KernelSet* scalar_kernels();

@@ -198,5 +198,102 @@ TEST(GemmSimd, AttentionMatchesReferenceHead) {
     }
 }
 
+// Row quantisation: bit-exact, incl. tails, an all-zero row, NaN and infinity; q = null.
+TEST(GemmSimd, QuantizeRowsS8MatchesReferenceBitExactly) {
+  SplitMix64 r{7};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (int64_t n : {1, 5, 16, 17, 64, 70, 704}) {
+      const int64_t rows = 5, ld = n + 3;
+      auto x = rnd(&r, rows * ld, -3.0f, 3.0f);
+      for (int64_t i = 0; i < n; ++i) x[1 * ld + i] = 0.0f;  // row 1 all zero: scale 0, q 0
+      x[2 * ld + n / 2] = NAN;                               // ignored by the max, quantised to 0
+      x[3 * ld] = INFINITY;                                  // scale inf: every finite q is 0
+      std::vector<int8_t> q0(rows * n, 9), q1(rows * n, 9);
+      std::vector<float> s0(rows), s1(rows), s2(rows);
+      ref::quantize_rows_s8(x.data(), rows, n, ld, q0.data(), n, s0.data());
+      ks->quantize_rows_s8(x.data(), rows, n, ld, q1.data(), n, s1.data());
+      ks->quantize_rows_s8(x.data(), rows, n, ld, nullptr, 0, s2.data());
+      for (int64_t i = 0; i < rows; ++i) {
+        EXPECT_EQ(std::memcmp(&s0[i], &s1[i], 4), 0) << ks->name << " n" << n << " row " << i;
+        EXPECT_EQ(std::memcmp(&s0[i], &s2[i], 4), 0) << ks->name << " scales only";
+      }
+      EXPECT_EQ(s0[1], 0.0f);
+      EXPECT_EQ(q0, q1) << ks->name << " n" << n;
+    }
+}
+
+// exp(x·scale − max): within 3e-7 relative of the reference; the row maximum exactly 1.
+TEST(GemmSimd, ExpRowsMatchesReference) {
+  SplitMix64 r{8};
+  for (const kern::KernelSet* ks : fast_sets())
+    for (int64_t n : {1, 7, 16, 33, 704}) {
+      const int64_t rows = 3, ld = n + 5;
+      auto x = rnd(&r, rows * ld, -30.0f, 30.0f);
+      std::vector<float> e0 = x, e1 = x;
+      ref::exp_rows_f32(e0.data(), rows, n, ld, 0.125f);
+      ks->exp_rows_f32(e1.data(), rows, n, ld, 0.125f);
+      for (int64_t i = 0; i < rows; ++i) {
+        float mx = 0.0f;
+        for (int64_t j = 0; j < n; ++j) {
+          ASSERT_NEAR(e1[i * ld + j], e0[i * ld + j], 3e-7f * e0[i * ld + j] + 1e-30f) << ks->name << " n" << n;
+          mx = e1[i * ld + j] > mx ? e1[i * ld + j] : mx;
+        }
+        EXPECT_EQ(mx, 1.0f) << ks->name;
+        for (int64_t j = n; j < ld && i + 1 < rows; ++j) EXPECT_EQ(e1[i * ld + j], x[i * ld + j]) << "wrote past n";
+      }
+    }
+}
+
+// The int8 attention head: the composite over the scalar set equals the straight-loop
+// reference bit-exactly; every fast set is within 2% of max|v| of it (its vector exp may
+// move an e·127 across a rounding boundary); and int8 stays close to the fp32 head.
+TEST(GemmSimd, AttentionS8MatchesReferenceHead) {
+  SplitMix64 r{9};
+  std::vector<const kern::KernelSet*> sets = fast_sets();
+  sets.insert(sets.begin(), kern::scalar_kernels());
+  for (int64_t nk : {0, 1, 5, 70, 129, 200})
+    for (int64_t hd : {8, 33, 64}) {
+      const int64_t ld = 3 * 64 + 1, nq = nk ? nk : 3;
+      auto qkv = rnd(&r, (nq > nk ? nq : nk) * ld, -2.0f, 2.0f);
+      if (nk > 4)
+        for (int64_t d = 0; d < hd; ++d) qkv[3 * ld + 64 + d] = 0.0f;  // an all-zero key
+      std::vector<float> o_ref(nq * 64, 7.0f), o_f32(nq * 64), sc((nk + 2 * nk * hd + 2 * hd) + 1);
+      ref::attention_head_s8(qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nq, nk, hd, 0.17f, sc.data(),
+                             o_ref.data(), 64);
+      std::vector<float> sc32(nk + 1);
+      ref::attention_head_f32(qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nq, nk, hd, 0.17f,
+                              sc32.data(), o_f32.data(), 64);
+      double err2 = 0.0, ref2 = 0.0;
+      for (int64_t i = 0; i < nq; ++i)
+        for (int64_t d = 0; d < hd; ++d) {
+          err2 += (o_ref[i * 64 + d] - o_f32[i * 64 + d]) * (o_ref[i * 64 + d] - o_f32[i * 64 + d]);
+          ref2 += o_f32[i * 64 + d] * o_f32[i * 64 + d];
+        }
+      // Quantised scores (errors growing with hd) and e·127 rounding: here under 1% of
+      // max|v| = 2 (relative to the output's own norm a few percent, as averaging over many
+      // keys shrinks the output). The whole model's figure is dt-accuracy's.
+      const double rms = std::sqrt(err2 / static_cast<double>(nq * hd));
+      std::printf("[ s8 attn ] nk %3lld hd %2lld: rms error %.5f (%.2f%% of the output rms)\n",
+                  static_cast<long long>(nk), static_cast<long long>(hd), rms, 100.0 * std::sqrt(err2 / (ref2 + 1e-30)));
+      if (nk) EXPECT_LT(rms, 0.02) << "int8 vs fp32 attention, nk " << nk << " hd " << hd;
+      else EXPECT_EQ(ref2, 0.0);
+      for (const kern::KernelSet* ks : sets) {
+        std::vector<float> o(nq * 64, 7.0f);
+        Aligned scratch(kern::attention_s8_scratch_bytes(nk, hd));
+        kern::attention_s8(*ks, qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nq, nk, hd, 0.17f,
+                           scratch.p, o.data(), 64);
+        for (int64_t i = 0; i < nq; ++i)
+          for (int64_t d = 0; d < hd; ++d) {
+            if (ks == kern::scalar_kernels())
+              ASSERT_EQ(o[i * 64 + d], o_ref[i * 64 + d]) << "scalar composite, nk " << nk << " hd " << hd;
+            else
+              ASSERT_NEAR(o[i * 64 + d], o_ref[i * 64 + d], 0.02f * 2.0f) << ks->name << " nk " << nk << " hd " << hd;
+          }
+        for (int64_t i = 0; i < nq; ++i)
+          for (int64_t d = hd; d < 64; ++d) ASSERT_EQ(o[i * 64 + d], 7.0f) << "wrote past hd";
+      }
+    }
+}
+
 }  // namespace
 }  // namespace dtrt

@@ -230,17 +230,10 @@ void msda_hm_f32(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& l
 }  // namespace neon
 
 namespace {
-void softmax_ref(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
-  for (int64_t r = 0; r < rows; ++r) {
-    float* xr = x + r * ld;
-    if (scale != 1.0f)
-      for (int64_t i = 0; i < n; ++i) xr[i] *= scale;
-    ref::softmax_f32(xr, 1, n);
-  }
-}
 const KernelSet kNeon = {
-    "arm-neon",        neon::linear_f32, neon::linear_bf16, neon::linear_s8, neon::gemm_nn_f32, softmax_ref,
+    "arm-neon",        neon::linear_f32, neon::linear_bf16, neon::linear_s8, neon::gemm_nn_f32, ref::softmax_rows_f32,
     ref::gelu_f32,     ref::layernorm_f32, ref::add_f32,    neon::msda_hm_f32,
+    ref::exp_rows_f32, ref::quantize_rows_s8,
 };
 }  // namespace
 

@@ -1,5 +1,8 @@
 #include "runtime/kernels/ref/attention.h"
 
+#include <cmath>
+
+#include "runtime/kernels/quant_types.h"
 #include "runtime/kernels/ref/gemm.h"
 #include "runtime/kernels/ref/norm_act.h"
 
@@ -18,6 +21,54 @@ void attention_head_f32(const float* q, int64_t ldq, const float* k, int64_t ldk
       const float p = scores[j];
       const float* vr = v + j * ldv;
       for (int64_t d = 0; d < hd; ++d) o[d] += p * vr[d];
+    }
+  }
+}
+
+void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
+                       int64_t nq, int64_t nk, int64_t hd, float scale, float* scratch, float* out, int64_t ldo) {
+  float* e = scratch;                                   // [nk] one row of scores / exponentials
+  int8_t* kq = reinterpret_cast<int8_t*>(e + nk);       // [nk][hd]
+  int8_t* vq = kq + nk * hd;                            // [nk][hd]
+  float* sk = reinterpret_cast<float*>(vq + nk * hd);   // [nk]  (nk·hd·2 bytes: a multiple of 4)
+  float* sv = sk + nk;                                  // [hd]
+  for (int64_t i = 0; i < nq; ++i)
+    for (int64_t d = 0; d < hd; ++d) out[i * ldo + d] = 0.0f;
+  if (nk == 0) return;
+  quantize_rows_s8(k, nk, hd, ldk, kq, hd, sk);
+  for (int64_t d = 0; d < hd; ++d) {
+    float mx = 0.0f;
+    for (int64_t j = 0; j < nk; ++j) mx = std::fabs(v[j * ldv + d]) > mx ? std::fabs(v[j * ldv + d]) : mx;
+    sv[d] = mx / 127.0f;
+    const float inv = mx > 0.0f ? 1.0f / sv[d] : 0.0f;
+    for (int64_t j = 0; j < nk; ++j) vq[j * hd + d] = quantize_s8(v[j * ldv + d], inv);
+  }
+  const float e_inv = 1.0f / (1.0f / 127.0f);  // as linear_s8 computes 1/in_scale for in_scale = 1/127
+  for (int64_t b0 = 0; b0 < nq; b0 += kAttnBlockS8) {
+    const int64_t b1 = nq - b0 < kAttnBlockS8 ? nq : b0 + kAttnBlockS8;
+    float mx = 0.0f;
+    for (int64_t i = b0; i < b1; ++i)
+      for (int64_t d = 0; d < hd; ++d) mx = std::fabs(q[i * ldq + d]) > mx ? std::fabs(q[i * ldq + d]) : mx;
+    const float sq = mx > 0.0f ? mx / 127.0f : 1.0f;
+    const float q_inv = 1.0f / sq;
+    for (int64_t i = b0; i < b1; ++i) {
+      for (int64_t j = 0; j < nk; ++j) {
+        int32_t acc = 0;
+        for (int64_t d = 0; d < hd; ++d)
+          acc += static_cast<int32_t>(quantize_s8(q[i * ldq + d], q_inv)) * static_cast<int32_t>(kq[j * hd + d]);
+        e[j] = static_cast<float>(acc) * (sq * sk[j]);
+      }
+      exp_rows_f32(e, 1, nk, nk, scale);
+      int32_t psum = 0;
+      for (int64_t j = 0; j < nk; ++j) psum += quantize_s8(e[j], e_inv);
+      if (psum <= 0) continue;  // only when the scores are not finite: zeros, not NaN
+      const float inv_sum = 1.0f / static_cast<float>(psum);
+      for (int64_t d = 0; d < hd; ++d) {
+        int32_t acc = 0;
+        for (int64_t j = 0; j < nk; ++j)
+          acc += static_cast<int32_t>(quantize_s8(e[j], e_inv)) * static_cast<int32_t>(vq[j * hd + d]);
+        out[i * ldo + d] = (static_cast<float>(acc) * sv[d]) * inv_sum;
+      }
     }
   }
 }

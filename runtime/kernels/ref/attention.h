@@ -12,5 +12,19 @@ namespace ref {
 void attention_head_f32(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
                         int64_t nq, int64_t nk, int64_t hd, float scale, float* scores, float* out, int64_t ldo);
 
+// The int8 attention of one head (the ViT of an int8 model; docs/quantization.md):
+//   keys    per row:     sk_j = max|k_j|/127, kq = quantize_s8(k / sk_j)
+//   values  per channel: sv_d = max_j|v_jd|/127, vq = quantize_s8(v / sv_d)
+//   queries per block of kAttnBlockS8 rows: sq = max|q_block|/127 (1 when 0), qq = quantize_s8(q / sq)
+//   s_ij  = float(Σ_d qq_id·kq_jd) · (sq·sk_j)
+//   e_ij  = exp(s_ij·scale − max_j s_ij·scale)            (the largest e of a row is 1)
+//   pq_ij = quantize_s8(e_ij · 127)                        (0…127)
+//   out_id = (float(Σ_j pq_ij·vq_jd) · sv_d) · (1 / float(Σ_j pq_ij))
+// Both products are int8 × int8 with int32 sums, as the int8 Linears. (An all-zero key row
+// or value channel has scale 0 and q 0.) scratch: (nk + 2·nk·hd + 2·hd) floats.
+constexpr int64_t kAttnBlockS8 = 64;
+void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
+                       int64_t nq, int64_t nk, int64_t hd, float scale, float* scratch, float* out, int64_t ldo);
+
 }  // namespace ref
 }  // namespace dtrt

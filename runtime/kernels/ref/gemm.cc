@@ -102,6 +102,18 @@ void weight_row_sums_s8(const int8_t* w, int64_t N, int64_t K, int32_t* sums) {
   }
 }
 
+void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale) {
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* xr = x + r * ldx;
+    float mx = 0.0f;
+    for (int64_t i = 0; i < n; ++i) mx = std::fabs(xr[i]) > mx ? std::fabs(xr[i]) : mx;
+    scale[r] = mx / 127.0f;
+    if (!q) continue;
+    const float inv = mx > 0.0f ? 1.0f / scale[r] : 0.0f;
+    for (int64_t i = 0; i < n; ++i) q[r * ldq + i] = quantize_s8(xr[i], inv);
+  }
+}
+
 void quantize_weight_s8(const float* w, int64_t N, int64_t K, int8_t* q, float* scale) {
   for (int64_t n = 0; n < N; ++n) {
     float mx = 0.0f;

@@ -54,6 +54,11 @@ static inline float s8_epilogue(int32_t acc, float deq, float bias, Act act) {
 // Σ_k w[n,k] per output row (what a u8×s8 kernel needs to undo its +128 input offset).
 void weight_row_sums_s8(const int8_t* w, int64_t N, int64_t K, int32_t* sums);
 
+// Symmetric per-row quantisation of activations (the int8 attention's keys, values, queries):
+// scale[r] = max|x[r,:]| / 127 (0 for an all-zero row, whose q is 0), q = quantize_s8(x /
+// scale). q may be null: scales only.
+void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
+
 // Symmetric per-output-channel quantisation of a [N][K] fp32 weight (host tools, tests):
 // scale[n] = max|w[n,:]| / 127 (1 when the row is all zero), q = quantize_s8(w / scale).
 void quantize_weight_s8(const float* w, int64_t N, int64_t K, int8_t* q, float* scale);

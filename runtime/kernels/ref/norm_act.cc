@@ -49,6 +49,26 @@ void softmax_f32(float* x, int64_t rows, int64_t n) {
   }
 }
 
+void softmax_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
+  for (int64_t r = 0; r < rows; ++r) {
+    float* xr = x + r * ld;
+    if (scale != 1.0f)
+      for (int64_t i = 0; i < n; ++i) xr[i] *= scale;
+    softmax_f32(xr, 1, n);
+  }
+}
+
+void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
+  for (int64_t r = 0; r < rows; ++r) {
+    float* xr = x + r * ld;
+    if (n <= 0) continue;
+    for (int64_t i = 0; i < n; ++i) xr[i] *= scale;
+    float mx = xr[0];
+    for (int64_t i = 1; i < n; ++i) mx = xr[i] > mx ? xr[i] : mx;
+    for (int64_t i = 0; i < n; ++i) xr[i] = std::exp(xr[i] - mx);
+  }
+}
+
 void add_f32(const float* a, const float* b, float* y, int64_t n) {
   for (int64_t i = 0; i < n; ++i) y[i] = a[i] + b[i];
 }

@@ -120,6 +120,34 @@ void pack_s8(const float* x, int64_t mc, int64_t K, int64_t ldx, float inv_scale
   }
 }
 
+}  // namespace
+
+// Per-row symmetric int8 (ref::quantize_rows_s8, bit-exact): max|x| with NaN ignored
+// (max_ps returns its second operand when the first is NaN), then quant16.
+void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale) {
+  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* xr = x + r * ldx;
+    __m512 mx = _mm512_setzero_ps();
+    for (int64_t i = 0; i < n; i += 16) {
+      const int64_t left = n - i;
+      const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+      mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(mk, xr + i), abs_mask), mx);
+    }
+    const float m = _mm512_reduce_max_ps(mx);
+    scale[r] = m / 127.0f;
+    if (!q) continue;
+    const __m512 inv = _mm512_set1_ps(m > 0.0f ? 1.0f / scale[r] : 0.0f);
+    for (int64_t i = 0; i < n; i += 16) {
+      const int64_t left = n - i;
+      const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+      _mm_mask_storeu_epi8(q + r * ldq + i, mk, quant16(xr + i, inv, mk));
+    }
+  }
+}
+
+namespace {
+
 // --- Epilogue: a tile of up to 2 panels × 12 channels, lanes = rows ----------------------
 
 struct Store {

@@ -9,7 +9,7 @@ namespace {
 const KernelSet kAvx512 = {
     "x86-avx512",        avx512::linear_f32,    avx512::linear_bf16, avx512::linear_s8,
     avx512::gemm_nn_f32, avx512::softmax_f32,   avx512::gelu_f32,    avx512::layernorm_f32,
-    avx512::add_f32,     avx512::msda_hm_f32,
+    avx512::add_f32,     avx512::msda_hm_f32,   avx512::exp_rows_f32, avx512::quantize_rows_s8,
 };
 }  // namespace
 

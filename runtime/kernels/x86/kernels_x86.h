@@ -30,6 +30,8 @@ namespace kern {
 
 namespace avx512 {
 DTRT_X86_KERNELS
+void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
+void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
 }
 namespace avx2 {
 DTRT_X86_KERNELS

@@ -1,4 +1,5 @@
-// AVX-512 row kernels: softmax (vector exp), exact-GELU (vector erf), LayerNorm, add.
+// AVX-512 row kernels: softmax and row exponentials (vector exp), exact-GELU (vector erf),
+// LayerNorm, add.
 // References: runtime/kernels/ref/norm_act.h. Float paths; tolerances in
 // tests/unit/gemm_simd_test.cc (exp: 2e-7 relative, erf: 3e-7 absolute, LayerNorm 1e-5).
 // GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
@@ -79,6 +80,24 @@ void softmax_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
     for (int64_t i = 0; i < n; i += 16) {
       const __mmask16 k = tail_mask(n - i);
       _mm512_mask_storeu_ps(xr + i, k, _mm512_mul_ps(_mm512_maskz_loadu_ps(k, xr + i), inv));
+    }
+  }
+}
+
+// exp(x·scale − max): the product rounded first, as the reference, so the row maximum gives
+// exp(0) = 1 exactly (the int8 attention quantises these to 127).
+void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
+  const __m512 sc = _mm512_set1_ps(scale);
+  for (int64_t r = 0; r < rows; ++r) {
+    float* xr = x + r * ld;
+    if (n <= 0) continue;
+    __m512 mx = _mm512_set1_ps(-INFINITY);
+    for (int64_t i = 0; i < n; i += 16)
+      mx = _mm512_max_ps(mx, _mm512_mul_ps(_mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), tail_mask(n - i), xr + i), sc));
+    const __m512 vm = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
+    for (int64_t i = 0; i < n; i += 16) {
+      const __mmask16 k = tail_mask(n - i);
+      _mm512_mask_storeu_ps(xr + i, k, exp_ps(_mm512_sub_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(k, xr + i), sc), vm)));
     }
   }
 }
