@@ -383,8 +383,8 @@ int main(int argc, char** argv) {
             for (int64_t p = 0; p < m->P; ++p) {
               const int64_t k = (h * m->L + l) * m->P + p;
               const float* o2 = m->off + (cell * m->HLP + k) * 2;
-              lc[2 * k] = rp[(p % m->Z) * 2] + o2[0] / static_cast<float>(m->lhw[2 * l + 1]);
-              lc[2 * k + 1] = rp[(p % m->Z) * 2 + 1] + o2[1] / static_cast<float>(m->lhw[2 * l]);
+              lc[2 * k] = rp[(p % m->Z) * 2] + o2[0] * (1.0f / static_cast<float>(m->lhw[2 * l + 1]));  // as the tokenizer
+              lc[2 * k + 1] = rp[(p % m->Z) * 2 + 1] + o2[1] * (1.0f / static_cast<float>(m->lhw[2 * l]));
             }
         std::memcpy(awc + nv * m->HLP, m->aw + cell * m->HLP, m->HLP * 4);
         idx[nv++] = static_cast<int32_t>(i);

@@ -653,6 +653,13 @@ void Tokenizer::exec_cross_attn(const Node& n) {
   float* out = f(n.out);
   const int64_t slice = kRows * (3 * C + 6 * HLP + 1);
   const ref::MsdaLevels lv{static_cast<int>(L), level_hw_, level_start_};
+  // off / (W_l, H_l) as a product with the reciprocal (within an ulp of the division, and
+  // 256 divisions per camera-cell pair were a third of the sampling pass).
+  float inv_wh[2 * kFpnLevels];  // ca_levels == kFpnLevels (validate_config)
+  for (int64_t l = 0; l < L; ++l) {
+    inv_wh[2 * l] = 1.0f / static_cast<float>(level_hw_[2 * l + 1]);
+    inv_wh[2 * l + 1] = 1.0f / static_cast<float>(level_hw_[2 * l]);
+  }
   parallel(static_cast<int>(chunks(N, kRows)), [&](int t, int wk) {
     const int64_t r = t * kRows, m = N - r < kRows ? N - r : kRows;
     float* qpos = f(n.scratch) + wk * slice;  // [kRows][C]
@@ -677,15 +684,13 @@ void Tokenizer::exec_cross_attn(const Node& n) {
         const float* ref_pts = ref_cam_ + (cam * N + cell) * Z * 2;  // [Z][2]
         float* lc = loc + nv * HLP * 2;
         for (int64_t h = 0; h < H; ++h)
-          for (int64_t l = 0; l < L; ++l) {
-            const float wl = static_cast<float>(level_hw_[2 * l + 1]), hl = static_cast<float>(level_hw_[2 * l]);
+          for (int64_t l = 0; l < L; ++l)
             for (int64_t p = 0; p < P; ++p) {
               const int64_t k = (h * L + l) * P + p;
               const float* o2 = off + (i * HLP + k) * 2;
-              lc[2 * k] = ref_pts[(p % Z) * 2] + o2[0] / wl;
-              lc[2 * k + 1] = ref_pts[(p % Z) * 2 + 1] + o2[1] / hl;
+              lc[2 * k] = ref_pts[(p % Z) * 2] + o2[0] * inv_wh[2 * l];
+              lc[2 * k + 1] = ref_pts[(p % Z) * 2 + 1] + o2[1] * inv_wh[2 * l + 1];
             }
-          }
         std::memcpy(awc + nv * HLP, aw + i * HLP, static_cast<size_t>(HLP) * sizeof(float));
         idx[nv++] = static_cast<int32_t>(i);
       }

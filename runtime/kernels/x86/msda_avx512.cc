@@ -85,12 +85,21 @@ void msda_qh_vec(const float* value_h, int64_t hd, int T, const float* loc, cons
       _mm512_store_ps(wt[c] + 16 * g, w);
     }
   }
+  // One accumulator chain per corner: with a single chain per vector the FMA latency, not
+  // the loads, bounded this loop (4·NV independent chains keep both FMA ports busy).
+  __m512 ac[4][NV];
+#pragma GCC unroll 16
+  for (int c = 0; c < 4; ++c)
+    for (int i = 0; i < NV; ++i) ac[c][i] = _mm512_setzero_ps();
   for (int t = 0; t < T; ++t)
+#pragma GCC unroll 4
     for (int c = 0; c < 4; ++c) {
       const float* v = value_h + off[c][t];
       const __m512 s = _mm512_set1_ps(wt[c][t]);
-      for (int i = 0; i < NV; ++i) acc[i] = _mm512_fmadd_ps(s, _mm512_maskz_loadu_ps(mk[i], v + 16 * i), acc[i]);
+      for (int i = 0; i < NV; ++i) ac[c][i] = _mm512_fmadd_ps(s, _mm512_maskz_loadu_ps(mk[i], v + 16 * i), ac[c][i]);
     }
+  for (int i = 0; i < NV; ++i)
+    acc[i] = _mm512_add_ps(acc[i], _mm512_add_ps(_mm512_add_ps(ac[0][i], ac[1][i]), _mm512_add_ps(ac[2][i], ac[3][i])));
 }
 
 }  // namespace
