@@ -257,7 +257,7 @@ TEST(GemmSimd, AttentionS8MatchesReferenceHead) {
       auto qkv = rnd(&r, (nq > nk ? nq : nk) * ld, -2.0f, 2.0f);
       if (nk > 4)
         for (int64_t d = 0; d < hd; ++d) qkv[3 * ld + 64 + d] = 0.0f;  // an all-zero key
-      std::vector<float> o_ref(nq * 64, 7.0f), o_f32(nq * 64), sc((nk + 2 * nk * hd + 2 * hd) + 1);
+      std::vector<float> o_ref(nq * 64, 7.0f), o_f32(nq * 64), sc(2 * nk + hd + (nk * hd + 1) / 2);
       ref::attention_head_s8(qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nq, nk, hd, 0.17f, sc.data(),
                              o_ref.data(), 64);
       std::vector<float> sc32(nk + 1);

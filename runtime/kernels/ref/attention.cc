@@ -30,7 +30,7 @@ void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk,
   float* e = scratch;                                   // [nk] one row of scores / exponentials
   int8_t* kq = reinterpret_cast<int8_t*>(e + nk);       // [nk][hd]
   int8_t* vq = kq + nk * hd;                            // [nk][hd]
-  float* sk = reinterpret_cast<float*>(vq + nk * hd);   // [nk]  (nk·hd·2 bytes: a multiple of 4)
+  float* sk = e + nk + (2 * nk * hd + 3) / 4;          // [nk]  (after the int8 parts, float-aligned)
   float* sv = sk + nk;                                  // [hd]
   for (int64_t i = 0; i < nq; ++i)
     for (int64_t d = 0; d < hd; ++d) out[i * ldo + d] = 0.0f;

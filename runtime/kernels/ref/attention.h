@@ -21,7 +21,7 @@ void attention_head_f32(const float* q, int64_t ldq, const float* k, int64_t ldk
 //   pq_ij = quantize_s8(e_ij · 127)                        (0…127)
 //   out_id = (float(Σ_j pq_ij·vq_jd) · sv_d) · (1 / float(Σ_j pq_ij))
 // Both products are int8 × int8 with int32 sums, as the int8 Linears. (An all-zero key row
-// or value channel has scale 0 and q 0.) scratch: (nk + 2·nk·hd + 2·hd) floats.
+// or value channel has scale 0 and q 0.) scratch: 2·nk + hd + ⌈nk·hd/2⌉ floats.
 constexpr int64_t kAttnBlockS8 = 64;
 void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
                        int64_t nq, int64_t nk, int64_t hd, float scale, float* scratch, float* out, int64_t ldo);
