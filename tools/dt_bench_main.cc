@@ -371,21 +371,18 @@ int main(int argc, char** argv) {
     float* awc = (*m->awc)[wk].data();
     int32_t idx[kTile];
     std::fill(m->slots + r * m->C, m->slots + (r + n) * m->C, 0.0f);
+    float inv_wh[2 * kFpnLevels];
+    for (int64_t l = 0; l < m->L; ++l) {
+      inv_wh[2 * l] = 1.0f / static_cast<float>(m->lhw[2 * l + 1]);
+      inv_wh[2 * l + 1] = 1.0f / static_cast<float>(m->lhw[2 * l]);
+    }
     for (int64_t cam = 0; cam < m->cams; ++cam) {
       int64_t nv = 0;
       for (int64_t i = 0; i < n; ++i) {
         const int64_t cell = r + i;
         if (!m->vis[cam * m->Nc + cell]) continue;
-        const float* rp = m->ref_cam + (cam * m->Nc + cell) * m->Z * 2;
-        float* lc = loc + nv * m->HLP * 2;
-        for (int64_t h = 0; h < m->H; ++h)
-          for (int64_t l = 0; l < m->L; ++l)
-            for (int64_t p = 0; p < m->P; ++p) {
-              const int64_t k = (h * m->L + l) * m->P + p;
-              const float* o2 = m->off + (cell * m->HLP + k) * 2;
-              lc[2 * k] = rp[(p % m->Z) * 2] + o2[0] * (1.0f / static_cast<float>(m->lhw[2 * l + 1]));  // as the tokenizer
-              lc[2 * k + 1] = rp[(p % m->Z) * 2 + 1] + o2[1] * (1.0f / static_cast<float>(m->lhw[2 * l]));
-            }
+        ref::ca_locations(m->ref_cam + (cam * m->Nc + cell) * m->Z * 2, m->Z, m->off + cell * m->HLP * 2, m->H, m->L,
+                          m->P, inv_wh, loc + nv * m->HLP * 2);  // as the tokenizer
         std::memcpy(awc + nv * m->HLP, m->aw + cell * m->HLP, m->HLP * 4);
         idx[nv++] = static_cast<int32_t>(i);
       }

@@ -653,8 +653,7 @@ void Tokenizer::exec_cross_attn(const Node& n) {
   float* out = f(n.out);
   const int64_t slice = kRows * (3 * C + 6 * HLP + 1);
   const ref::MsdaLevels lv{static_cast<int>(L), level_hw_, level_start_};
-  // off / (W_l, H_l) as a product with the reciprocal (within an ulp of the division, and
-  // 256 divisions per camera-cell pair were a third of the sampling pass).
+  // off / (W_l, H_l) as a product with the reciprocal (within an ulp of the division).
   float inv_wh[2 * kFpnLevels];  // ca_levels == kFpnLevels (validate_config)
   for (int64_t l = 0; l < L; ++l) {
     inv_wh[2 * l] = 1.0f / static_cast<float>(level_hw_[2 * l + 1]);
@@ -681,16 +680,8 @@ void Tokenizer::exec_cross_attn(const Node& n) {
       for (int64_t i = 0; i < m; ++i) {
         const int64_t cell = r + i;
         if (!vis_[cam * N + cell]) continue;
-        const float* ref_pts = ref_cam_ + (cam * N + cell) * Z * 2;  // [Z][2]
-        float* lc = loc + nv * HLP * 2;
-        for (int64_t h = 0; h < H; ++h)
-          for (int64_t l = 0; l < L; ++l)
-            for (int64_t p = 0; p < P; ++p) {
-              const int64_t k = (h * L + l) * P + p;
-              const float* o2 = off + (i * HLP + k) * 2;
-              lc[2 * k] = ref_pts[(p % Z) * 2] + o2[0] * inv_wh[2 * l];
-              lc[2 * k + 1] = ref_pts[(p % Z) * 2 + 1] + o2[1] * inv_wh[2 * l + 1];
-            }
+        ref::ca_locations(ref_cam_ + (cam * N + cell) * Z * 2, Z, off + i * HLP * 2, H, L, P, inv_wh,
+                          loc + nv * HLP * 2);
         std::memcpy(awc + nv * HLP, aw + i * HLP, static_cast<size_t>(HLP) * sizeof(float));
         idx[nv++] = static_cast<int32_t>(i);
       }

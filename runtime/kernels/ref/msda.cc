@@ -66,5 +66,21 @@ void msda_hm_f32(const float* value_hm, int64_t n_keys, const MsdaLevels& lv, in
   }
 }
 
+void ca_locations(const float* ref_pts, int64_t Z, const float* off, int64_t H, int64_t L, int64_t P,
+                  const float* inv_wh, float* loc) {
+  for (int64_t h = 0; h < H; ++h)
+    for (int64_t l = 0; l < L; ++l) {
+      const float iw = inv_wh[2 * l], ih = inv_wh[2 * l + 1];
+      const float* o = off + (h * L + l) * P * 2;
+      float* lc = loc + (h * L + l) * P * 2;
+      int64_t z = 0;
+      for (int64_t p = 0; p < P; ++p) {
+        lc[2 * p] = ref_pts[2 * z] + o[2 * p] * iw;
+        lc[2 * p + 1] = ref_pts[2 * z + 1] + o[2 * p + 1] * ih;
+        if (++z == Z) z = 0;
+      }
+    }
+}
+
 }  // namespace ref
 }  // namespace dtrt

@@ -32,5 +32,12 @@ void msda_f32(const float* value, const MsdaLevels& levels, int64_t heads, int64
 void msda_hm_f32(const float* value_hm, int64_t n_keys, const MsdaLevels& levels, int64_t heads, int64_t hd,
                  const float* loc, const float* aw, int64_t nq, int64_t P, float* out, bool accumulate);
 
+// The spatial cross-attention's sampling locations of one camera-cell pair (docs/model.md
+// §4): loc[h][l][p] = ref_pts[p mod Z] + off[h][l][p] · (1/W_l, 1/H_l), with inv_wh [L][2]
+// = (1/W_l, 1/H_l). ref_pts [Z][2], off and loc [H][L][P][2]. (The graph and dt-bench share
+// it; a running index instead of p mod Z: that division per tap was a third of the pass.)
+void ca_locations(const float* ref_pts, int64_t Z, const float* off, int64_t H, int64_t L, int64_t P,
+                  const float* inv_wh, float* loc);
+
 }  // namespace ref
 }  // namespace dtrt
