@@ -27,15 +27,7 @@ void on_finished(void*, long sets) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  // The counter must be able to see a call, or a zero would mean nothing.
-  heap_counting(true);
-  void* probe = std::malloc(16);
-  const long probe_calls = heap_counting(false);
-  std::free(probe);
-  if (probe_calls != 1) {
-    std::fprintf(stderr, "loop-alloc: the malloc hook does not count\n");
-    return 1;
-  }
+  if (!heap_counter_sees_calls("loop-alloc")) return 1;
   static dtrt::testing::FakeV4l2 fake;
   for (int i = 0; i < 8; ++i) {
     dtrt::testing::FakeDeviceConfig cfg;

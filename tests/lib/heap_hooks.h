@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cstddef>
+#include <cstdio>
 #include <cstdlib>
 #include <new>
 
@@ -31,6 +32,17 @@ using heap_hooks::note;
 inline long heap_counting(bool on) {
   heap_hooks::g_counting = on;
   return heap_hooks::g_calls.exchange(0);
+}
+
+// The counter must be able to see a call, or a count of zero would mean nothing: one
+// malloc must count as one. Prints why and returns false when it does not.
+inline bool heap_counter_sees_calls(const char* who) {
+  heap_counting(true);
+  void* probe = std::malloc(16);
+  const long calls = heap_counting(false);
+  std::free(probe);
+  if (calls != 1) std::fprintf(stderr, "%s: the malloc hook does not count (saw %ld calls for one malloc)\n", who, calls);
+  return calls == 1;
 }
 
 extern "C" {

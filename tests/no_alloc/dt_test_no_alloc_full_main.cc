@@ -43,15 +43,7 @@ int main(int argc, char** argv) {
   if (arena == nullptr) return 1;
   std::memset(arena, 0, need);
 
-  // The counter must be able to see a call, or a zero below would mean nothing.
-  heap_counting(true);
-  void* probe = std::malloc(16);
-  const long probe_calls = heap_counting(false);
-  std::free(probe);
-  if (probe_calls != 1) {
-    std::fprintf(stderr, "no-alloc-full: the malloc hook does not count (saw %ld calls for one malloc)\n", probe_calls);
-    return 1;
-  }
+  if (!heap_counter_sees_calls("no-alloc-full")) return 1;
 
   heap_counting(true);
   s = pipe.init(model.file, rig, arena, need, opts);

@@ -41,15 +41,7 @@ int main(int argc, char** argv) {
   uint8_t* arena = static_cast<uint8_t*>(std::malloc(need));
   std::memset(arena, 0, need);
 
-  // The counter must be able to see a call, or a zero below would mean nothing.
-  heap_counting(true);
-  void* probe = std::malloc(16);
-  const long probe_calls = heap_counting(false);
-  std::free(probe);
-  if (probe_calls != 1) {
-    std::fprintf(stderr, "no-alloc: the malloc hook does not count (saw %ld calls for one malloc)\n", probe_calls);
-    return 1;
-  }
+  if (!heap_counter_sees_calls("no-alloc")) return 1;
 
   heap_counting(true);
   s = tok.init(model.file, rig, arena, need, opts);
