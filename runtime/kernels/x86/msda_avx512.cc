@@ -73,14 +73,23 @@ void msda_qh_vec(const float* value_h, int64_t hd, int T, const float* loc, cons
     const __m512i ix = _mm512_cvttps_epi32(fx), iy = _mm512_cvttps_epi32(fy);
     const __m512i Wi = _mm512_cvttps_epi32(W), Hi = _mm512_cvttps_epi32(H);
     const __m512 wxs[2] = {bx, ax}, wys[2] = {by, ay};
+    // Corner (0, 0)'s element offset, then the others by adding 1, W and W + 1 keys: two
+    // multiplies per group instead of eight.
+    const __m512i base = _mm512_mullo_epi32(_mm512_add_epi32(lstart[g], _mm512_add_epi32(_mm512_mullo_epi32(iy, Wi), ix)), hdv);
+    const __m512i row = _mm512_mullo_epi32(Wi, hdv);
+    const __m512i step[4] = {_mm512_setzero_si512(), hdv, row, _mm512_add_epi32(row, hdv)};
+    const __mmask16 okx[2] = {static_cast<__mmask16>(_mm512_cmpge_epi32_mask(ix, _mm512_setzero_si512()) &
+                                                     _mm512_cmplt_epi32_mask(ix, Wi)),
+                              static_cast<__mmask16>(_mm512_cmpge_epi32_mask(ix, _mm512_set1_epi32(-1)) &
+                                                     _mm512_cmplt_epi32_mask(ix, _mm512_sub_epi32(Wi, _mm512_set1_epi32(1))))};
+    const __mmask16 oky[2] = {static_cast<__mmask16>(_mm512_cmpge_epi32_mask(iy, _mm512_setzero_si512()) &
+                                                     _mm512_cmplt_epi32_mask(iy, Hi)),
+                              static_cast<__mmask16>(_mm512_cmpge_epi32_mask(iy, _mm512_set1_epi32(-1)) &
+                                                     _mm512_cmplt_epi32_mask(iy, _mm512_sub_epi32(Hi, _mm512_set1_epi32(1))))};
     for (int c = 0; c < 4; ++c) {
-      const __m512i cx = _mm512_add_epi32(ix, _mm512_set1_epi32(c & 1));
-      const __m512i cy = _mm512_add_epi32(iy, _mm512_set1_epi32(c >> 1));
-      const __mmask16 ok = in & _mm512_cmpge_epi32_mask(cx, _mm512_setzero_si512()) & _mm512_cmplt_epi32_mask(cx, Wi) &
-                           _mm512_cmpge_epi32_mask(cy, _mm512_setzero_si512()) & _mm512_cmplt_epi32_mask(cy, Hi);
+      const __mmask16 ok = in & okx[c & 1] & oky[c >> 1];
       const __m512 w = _mm512_maskz_mul_ps(ok, a, _mm512_mul_ps(wxs[c & 1], wys[c >> 1]));
-      const __m512i o = _mm512_maskz_mullo_epi32(
-          ok, _mm512_add_epi32(lstart[g], _mm512_add_epi32(_mm512_mullo_epi32(cy, Wi), cx)), hdv);
+      const __m512i o = _mm512_maskz_add_epi32(ok, base, step[c]);
       _mm512_store_si512(off[c] + 16 * g, o);
       _mm512_store_ps(wt[c] + 16 * g, w);
     }
