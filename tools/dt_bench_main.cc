@@ -372,10 +372,7 @@ int main(int argc, char** argv) {
     int32_t idx[kTile];
     std::fill(m->slots + r * m->C, m->slots + (r + n) * m->C, 0.0f);
     float inv_wh[2 * kFpnLevels];
-    for (int64_t l = 0; l < m->L; ++l) {
-      inv_wh[2 * l] = 1.0f / static_cast<float>(m->lhw[2 * l + 1]);
-      inv_wh[2 * l + 1] = 1.0f / static_cast<float>(m->lhw[2 * l]);
-    }
+    ref::level_reciprocals(m->lhw, m->L, inv_wh);
     for (int64_t cam = 0; cam < m->cams; ++cam) {
       int64_t nv = 0;
       for (int64_t i = 0; i < n; ++i) {

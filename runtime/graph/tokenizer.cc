@@ -655,10 +655,7 @@ void Tokenizer::exec_cross_attn(const Node& n) {
   const ref::MsdaLevels lv{static_cast<int>(L), level_hw_, level_start_};
   // off / (W_l, H_l) as a product with the reciprocal (within an ulp of the division).
   float inv_wh[2 * kFpnLevels];  // ca_levels == kFpnLevels (validate_config)
-  for (int64_t l = 0; l < L; ++l) {
-    inv_wh[2 * l] = 1.0f / static_cast<float>(level_hw_[2 * l + 1]);
-    inv_wh[2 * l + 1] = 1.0f / static_cast<float>(level_hw_[2 * l]);
-  }
+  ref::level_reciprocals(level_hw_, L, inv_wh);
   parallel(static_cast<int>(chunks(N, kRows)), [&](int t, int wk) {
     const int64_t r = t * kRows, m = N - r < kRows ? N - r : kRows;
     float* qpos = f(n.scratch) + wk * slice;  // [kRows][C]

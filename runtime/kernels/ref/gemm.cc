@@ -115,13 +115,9 @@ void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8
 }
 
 void quantize_weight_s8(const float* w, int64_t N, int64_t K, int8_t* q, float* scale) {
-  for (int64_t n = 0; n < N; ++n) {
-    float mx = 0.0f;
-    for (int64_t k = 0; k < K; ++k) mx = std::fabs(w[n * K + k]) > mx ? std::fabs(w[n * K + k]) : mx;
-    scale[n] = mx > 0.0f ? mx / 127.0f : 1.0f;
-    const float inv = 1.0f / scale[n];
-    for (int64_t k = 0; k < K; ++k) q[n * K + k] = quantize_s8(w[n * K + k], inv);
-  }
+  quantize_rows_s8(w, N, K, K, q, K, scale);  // an all-zero row: q 0 either way, scale 1 here
+  for (int64_t n = 0; n < N; ++n)
+    if (!(scale[n] > 0.0f)) scale[n] = 1.0f;
 }
 
 }  // namespace ref

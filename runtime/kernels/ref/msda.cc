@@ -66,6 +66,13 @@ void msda_hm_f32(const float* value_hm, int64_t n_keys, const MsdaLevels& lv, in
   }
 }
 
+void level_reciprocals(const int32_t* hw, int64_t L, float* inv_wh) {
+  for (int64_t l = 0; l < L; ++l) {
+    inv_wh[2 * l] = 1.0f / static_cast<float>(hw[2 * l + 1]);
+    inv_wh[2 * l + 1] = 1.0f / static_cast<float>(hw[2 * l]);
+  }
+}
+
 void ca_locations(const float* ref_pts, int64_t Z, const float* off, int64_t H, int64_t L, int64_t P,
                   const float* inv_wh, float* loc) {
   for (int64_t h = 0; h < H; ++h)

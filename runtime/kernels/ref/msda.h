@@ -32,6 +32,10 @@ void msda_f32(const float* value, const MsdaLevels& levels, int64_t heads, int64
 void msda_hm_f32(const float* value_hm, int64_t n_keys, const MsdaLevels& levels, int64_t heads, int64_t hd,
                  const float* loc, const float* aw, int64_t nq, int64_t P, float* out, bool accumulate);
 
+// inv_wh[2l] = 1/W_l, inv_wh[2l + 1] = 1/H_l from hw [L][2] = (H_l, W_l): what
+// ca_locations multiplies by.
+void level_reciprocals(const int32_t* hw, int64_t L, float* inv_wh);
+
 // The spatial cross-attention's sampling locations of one camera-cell pair (docs/model.md
 // §4): loc[h][l][p] = ref_pts[p mod Z] + off[h][l][p] · (1/W_l, 1/H_l), with inv_wh [L][2]
 // = (1/W_l, 1/H_l). ref_pts [Z][2], off and loc [H][L][P][2]. (The graph and dt-bench share
