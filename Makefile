@@ -235,12 +235,16 @@ test: deps
 	@$(MAKE) --no-print-directory all
 	@SAN=$(SAN) tests/run_all.sh $(BUILD)
 
-# The full-size ecu and paper presets against the PyTorch reference, tokenize mode (slow:
-# minutes; `make test` runs their encoders on a smaller BEV instead).
+# The full-size ecu and paper presets against the PyTorch reference, tokenize mode, and the
+# paper preset's full mode at full widths with its first 3 ViT blocks, 1 BEV layer and 1
+# decoder block (slow: minutes; `make test` runs the encoders on a smaller BEV and the heads
+# at narrow widths instead).
 test-golden-large: deps
 	@$(MAKE) --no-print-directory all
 	@tests/golden/run_golden.sh $(BUILD) ecu 7
 	@tests/golden/run_golden.sh $(BUILD) paper 7
+	@tests/golden/run_golden_full.sh $(BUILD) paper 7 --set "vit_out_idx=[0,1,2]" --set vit_depth=3 \
+	  --set enc_layers=1 --set dec_blocks=1
 
 bench: deps
 	@$(MAKE) --no-print-directory all
