@@ -4,7 +4,8 @@
 # NAME = tiny or tiny_nomask (docs/training.md).
 #   tools/train/run_train.sh BUILD_DIR mask|nomask
 # Environment: TRAIN_STEPS (1000), TRAIN_SCENES (400 drives), TRAIN_THREADS (2), TRAIN_LR (1e-3),
-# TRAIN_SEED (0).
+# TRAIN_SEED (0), TRAIN_INIT (start weights; default the seeded tiny initialisation: set it to a
+# trained file to continue training it on a new schedule).
 set -euo pipefail
 build=${1:-build}; mode=${2:-mask}
 steps=${TRAIN_STEPS:-1000}; scenes=${TRAIN_SCENES:-400}; threads=${TRAIN_THREADS:-2}
@@ -17,11 +18,12 @@ if [ ! -f "$data/.complete_$scenes" ]; then
   "$build/bin/dt-synth" --seed 1 --scenes "$scenes" --frames 1 -o "$data" --threads "$threads"
   touch "$data/.complete_$scenes"
 fi
-init="$out/init_tiny.safetensors"
-[ -f "$init" ] || "$build/bin/dt-init" --preset tiny --seed 1 -o "$init"
+init=${TRAIN_INIT:-$out/init_tiny.safetensors}
+if [ -z "${TRAIN_INIT:-}" ] && [ ! -f "$init" ]; then "$build/bin/dt-init" --preset tiny --seed 1 -o "$init"; fi
+[ -f "$init" ] || { echo "train: no start weights $init" >&2; exit 1; }
 name=tiny; flags=()
 if [ "$mode" = nomask ]; then name=tiny_nomask; flags=(--no-mask); fi
-echo "train: $name, $steps steps, lr $lr, seed $seed, $threads thread(s); log $out/$name.log.jsonl"
+echo "train: $name from $init, $steps steps, lr $lr, seed $seed, $threads thread(s); log $out/$name.log.jsonl"
 /usr/bin/python3 tools/train/train.py --init "$init" --data "$data" --out "$out/$name.safetensors" \
   --steps "$steps" --lr "$lr" --seed "$seed" --eval-every $((steps / 4)) --eval-scenes 16 \
   --log "$out/$name.log.jsonl" --threads "$threads" "${flags[@]}"
