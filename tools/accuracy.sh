@@ -28,7 +28,10 @@ if [ ! -d "$data/heldout" ]; then
   echo "accuracy: writing synthetic drives to $data (dt-synth)"
   "$build/bin/dt-synth" --seed 1 --scenes 400 --frames 1 -o "$data"
 fi
-calib=$(ls "$data"/train/*.safetensors | head -n 8 | paste -sd, -)
+# The first 8 training samples (a glob, not `ls | head`: under pipefail head's early exit
+# can kill ls with SIGPIPE and the script with it).
+train_files=("$data"/train/*.safetensors)
+calib=$(IFS=,; echo "${train_files[*]:0:8}")
 q() { "$build/bin/dt-quant" --inputs "$calib" "$@" > /dev/null; }
 echo "accuracy: $weights on $scenes held-out scenes of $data"
 q --precision fp32 "$weights" -o "$out/fp32.dtm"
