@@ -13,12 +13,11 @@ namespace dtrt {
 
 Status FrameRecorder::open(const char* path, const ImageLayout& layout) {
   close();
-  DTRT_RETURN_IF_ERROR(validate_image_layout(layout));
+  DTRT_RETURN_IF_ERROR(make_dtraw_header(layout, &h_));
   std::snprintf(path_, sizeof path_, "%s", path);
   fd_ = ::open(path, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd_ < 0) return make_status(StatusCode::kIoError, "cannot create %s: %s", path, std::strerror(errno));
   layout_ = layout;
-  h_ = dtraw_header(layout);
   frames_ = 0;
   if (!write_all_fd(fd_, &h_, sizeof h_)) return make_status(StatusCode::kIoError, "writing %s: %s", path, std::strerror(errno));
   return Status::Ok();

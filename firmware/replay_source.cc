@@ -4,7 +4,6 @@
 
 #include <dirent.h>
 #include <fcntl.h>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -69,31 +68,19 @@ bool parse_ppm(const std::vector<uint8_t>& f, uint32_t* w, uint32_t* h, size_t* 
 ReplaySource::~ReplaySource() { stop(); }
 
 Status ReplaySource::open_dtraw(const char* file) {
-  const int fd = ::open(file, O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return make_status(StatusCode::kIoError, "replay %s: cannot open: %s", file, std::strerror(errno));
-  struct stat st;
-  if (fstat(fd, &st) != 0 || st.st_size < 64) {
-    ::close(fd);
-    return make_status(StatusCode::kInvalidArgument, "replay %s: not a raw dump (too short)", file);
-  }
-  map_bytes_ = static_cast<size_t>(st.st_size);
-  map_ = mmap(nullptr, map_bytes_, PROT_READ, MAP_PRIVATE, fd, 0);
-  ::close(fd);
-  if (map_ == MAP_FAILED) {
-    map_ = nullptr;
-    return make_status(StatusCode::kIoError, "replay %s: mmap: %s", file, std::strerror(errno));
-  }
-  DtrawHeader h;
-  Status s = parse_dtraw_header(static_cast<const uint8_t*>(map_), map_bytes_, &layout_, &h);
-  if (!s.ok()) return make_status(s.code, "replay %s: %s", file, s.message);
-  record_bytes_ = h.record_bytes;
-  frame_offset_ = 64;
-  plane1_offset_ = h.plane1_offset;
-  n_frames_ = (map_bytes_ - 64) / record_bytes_;
-  if (n_frames_ == 0 || (map_bytes_ - 64) % record_bytes_ != 0)
-    return make_status(StatusCode::kInvalidArgument, "replay %s: %zu bytes of records is not a whole number of %zu-byte records",
-                       file, map_bytes_ - 64, record_bytes_);
-  first_ = static_cast<const uint8_t*>(map_) + 64;
+  DTRT_RETURN_IF_ERROR(reader_.open(file));
+  const DtrawPlan& p = reader_.plan();
+  layout_ = p.layout;
+  record_bytes_ = p.header.frame_bytes;  // one buffer per frame; the record's padding is not read
+  plane1_offset_ = p.header.plane1_offset;
+  n_frames_ = p.frames;
+  if (p.tail_bytes)
+    std::fprintf(stderr, "warning: replay %s: the last %llu bytes are a partial frame (the recording was cut short); "
+                 "replaying the %llu whole frames\n", file, static_cast<unsigned long long>(p.tail_bytes),
+                 static_cast<unsigned long long>(p.frames));
+  buffers_.assign(static_cast<size_t>(kReplayBuffers) * record_bytes_, 0);
+  for (bool& u : in_use_) u = false;
+  first_ = buffers_.data();
   return Status::Ok();
 }
 
@@ -140,7 +127,6 @@ Status ReplaySource::open_ppm_dir(const char* dir) {
     std::memcpy(ppm_.data() + i * record_bytes_, bytes.data() + at, 3u * w * h);
   }
   from_ppm_ = true;
-  frame_offset_ = 0;
   n_frames_ = names.size();
   first_ = ppm_.data();
   return Status::Ok();
@@ -167,7 +153,7 @@ Status ReplaySource::start() {
 }
 
 uint64_t ReplaySource::next_ready_ns() const {
-  if (delivered_ >= opts_.stall_after || (!opts_.loop && next_ >= n_frames_)) return UINT64_MAX;
+  if (delivered_ >= opts_.stall_after || n_frames_ == 0 || (!opts_.loop && next_ >= n_frames_)) return UINT64_MAX;
   return period_ns_ ? t0_ + next_ * period_ns_ : 0;
 }
 
@@ -176,7 +162,7 @@ FrameWait ReplaySource::next_frame(uint64_t deadline_ns, CameraFrame* frame, Sta
     if (error) *error = make_status(StatusCode::kInvalidArgument, "replay %s: not started", opts_.path);
     return FrameWait::kError;
   }
-  if (!opts_.loop && next_ >= n_frames_) return FrameWait::kEnd;
+  if (n_frames_ == 0 || (!opts_.loop && next_ >= n_frames_)) return FrameWait::kEnd;
   uint64_t now = monotonic_ns();
   const uint64_t due = next_ready_ns();
   if (due > now) {
@@ -201,9 +187,35 @@ FrameWait ReplaySource::next_frame(uint64_t deadline_ns, CameraFrame* frame, Sta
     next_ = k;
     return FrameWait::kEnd;
   }
-  const uint64_t index = k % n_frames_;
-  const uint8_t* rec = first_ + index * record_bytes_;
-  const uint8_t* data = rec + (from_ppm_ ? 0 : frame_offset_);
+  if (!from_ppm_) return next_dtraw_frame(k, stamp, frame, error);
+  fill_frame(first_ + (k % n_frames_) * record_bytes_, k, stamp, static_cast<int32_t>(k % n_frames_), frame);
+  return FrameWait::kFrame;
+}
+
+FrameWait ReplaySource::next_dtraw_frame(uint64_t k, uint64_t stamp, CameraFrame* frame, Status* error) {
+  int b = 0;
+  while (b < kReplayBuffers && in_use_[b]) ++b;
+  if (b == kReplayBuffers) {
+    if (error) *error = make_status(StatusCode::kInternal, "replay %s: every frame buffer is held", opts_.path);
+    return FrameWait::kError;
+  }
+  uint8_t* data = buffers_.data() + static_cast<size_t>(b) * record_bytes_;
+  uint64_t recorded_ts = 0, recorded_seq = 0;
+  const Status s = reader_.read_frame(k % n_frames_, data, record_bytes_, &recorded_ts, &recorded_seq);
+  if (!s.ok()) {
+    // The file shrank under us: count it, and play on with the whole frames it still has.
+    ++stats.errors;
+    (void)reader_.refresh();
+    n_frames_ = reader_.plan().frames;
+    if (error) *error = s;
+    return n_frames_ == 0 ? FrameWait::kEnd : FrameWait::kError;
+  }
+  in_use_[b] = true;
+  fill_frame(data, k, stamp, b, frame);
+  return FrameWait::kFrame;
+}
+
+void ReplaySource::fill_frame(const uint8_t* data, uint64_t k, uint64_t stamp, int32_t buffer, CameraFrame* frame) {
   frame->image = ImageRef();
   frame->image.plane[0] = data;
   frame->image.bytes[0] = image_plane_bytes(layout_, 0);
@@ -213,17 +225,18 @@ FrameWait ReplaySource::next_frame(uint64_t deadline_ns, CameraFrame* frame, Sta
   }
   frame->timestamp_ns = stamp;
   frame->sequence = k;
-  frame->buffer = static_cast<int32_t>(index);
+  frame->buffer = buffer;
   next_ = k + 1;
   ++delivered_;
   ++stats.frames;
-  return FrameWait::kFrame;
+}
+
+void ReplaySource::release(const CameraFrame& frame) {
+  if (!from_ppm_ && frame.buffer >= 0 && frame.buffer < kReplayBuffers) in_use_[frame.buffer] = false;
 }
 
 void ReplaySource::stop() {
-  if (map_) munmap(map_, map_bytes_);
-  map_ = nullptr;
-  map_bytes_ = 0;
+  reader_.close();
   started_ = false;
 }
 

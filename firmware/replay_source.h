@@ -1,7 +1,10 @@
 // Replay: recorded frames played back as a camera, for regression runs.
 //
-//   replay:FILE.dtraw   a raw frame dump (firmware/dtraw.h), mapped read-only: frames are
-//                       referenced in the mapping, nothing is copied
+//   replay:FILE.dtraw   a raw frame dump (firmware/dtraw.h) read with pread through
+//                       DtrawReader (firmware/dtraw_reader.h) into one of kReplayBuffers
+//                       buffers made at open(): a file that shrinks while it plays is an
+//                       error for that frame and then a shorter stream, never SIGBUS; a
+//                       partial last frame is left out with a warning
 //   replay:DIR          DIR/frames.dtraw if it exists, else every DIR/*.ppm (binary P6,
 //                       maxval 255, all the same size) in name order as RGB24 frames,
 //                       read once at open()
@@ -17,7 +20,7 @@
 #include <vector>
 
 #include "firmware/camera_source.h"
-#include "firmware/dtraw.h"
+#include "firmware/dtraw_reader.h"
 
 namespace dtrt {
 
@@ -36,7 +39,7 @@ class ReplaySource final : public CameraSource {
   const ImageLayout& layout() const override { return layout_; }
   Status start() override;
   FrameWait next_frame(uint64_t deadline_ns, CameraFrame* frame, Status* error) override;
-  void release(const CameraFrame&) override {}  // frames stay in the mapping
+  void release(const CameraFrame& frame) override;
   void stop() override;
   uint64_t next_ready_ns() const override;
   bool on_demand() const override { return opts_.fps == 0; }
@@ -49,12 +52,19 @@ class ReplaySource final : public CameraSource {
 
   ReplayOptions opts_;
   ImageLayout layout_;
-  // A .dtraw mapping, or the PPM frames read into `ppm_`.
-  void* map_ = nullptr;
-  size_t map_bytes_ = 0;
+  FrameWait next_dtraw_frame(uint64_t k, uint64_t stamp, CameraFrame* frame, Status* error);
+  void fill_frame(const uint8_t* data, uint64_t k, uint64_t stamp, int32_t buffer, CameraFrame* frame);
+
+  // A .dtraw read frame by frame into buffers_ (frame sync holds at most a candidate and
+  // a newer frame per camera: three buffers always leave one free), or the PPM frames
+  // read into `ppm_`.
+  static constexpr int kReplayBuffers = 3;
+  DtrawReader reader_;
+  std::vector<uint8_t> buffers_;
+  bool in_use_[kReplayBuffers] = {};
   std::vector<uint8_t> ppm_;
   const uint8_t* first_ = nullptr;  // frame 0
-  size_t record_bytes_ = 0, frame_offset_ = 0, plane1_offset_ = 0;
+  size_t record_bytes_ = 0, plane1_offset_ = 0;  // bytes per buffered frame; plane 1 within it
   uint64_t n_frames_ = 0;
   bool from_ppm_ = false;
   bool started_ = false;

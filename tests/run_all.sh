@@ -95,6 +95,7 @@ check "training: 10 steps lower the loss" "$py" tests/train/test_train_steps.py 
 no_san "soak: 100 frames, RSS, heap, bits" "$build/test/dt-soak" "$work/tiny.dtm" firmware/rigs/nuscenes6.json 100
 check "preprocessing vs OpenCV (1/255)"  "$py" tests/camera/test_preprocess_opencv.py "$build"
 check "drivetok cameras: faults, sinks" "$py" tests/camera/test_drivetok.py "$build"
+check "hostile streams: recordings, ring, sinks" "$py" tests/camera/test_stream_faults.py "$build"
 plain_only "V4L2: six vivid streams in a VM" tests/vivid/run_vivid.sh "$build"
 plain_only "libcamera: vimc in a VM"        tests/camera/run_vimc.sh "$build"
 plain_only "install; C and CMake examples on it" tests/embed/run_examples.sh "$build"

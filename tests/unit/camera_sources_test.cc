@@ -214,7 +214,10 @@ TEST(Replay, RecordedDumpPlaysBackByteIdentical) {
     ReplaySource lp(ro);
     ASSERT_TRUE(lp.open().ok());
     ASSERT_TRUE(lp.start().ok());
-    for (int k = 0; k < 6; ++k) ASSERT_EQ(lp.next_frame(0, &f, nullptr), FrameWait::kFrame);
+    for (int k = 0; k < 6; ++k) {
+      ASSERT_EQ(lp.next_frame(0, &f, nullptr), FrameWait::kFrame);
+      lp.release(f);  // frames are read into a few buffers: each given back, as frame sync does
+    }
     EXPECT_EQ(f.sequence, 5u);
   }
   // A corrupt dump.

@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Hostile inputs and faults around drivetok's streams (issue 15, docs/reliability_streams.md),
+through the real binaries: each gives a clear message and its documented exit code or
+reaction, never a signal.
+
+- recordings: a crafted .dtraw with a huge stride is refused; a recording with a partial
+  last frame replays its whole frames with a warning;
+
+  tests/camera/test_stream_faults.py [BUILD_DIR]"""
+import glob, os, re, shutil, struct, subprocess, sys, tempfile, time
+
+BUILD = sys.argv[1] if len(sys.argv) > 1 else "build"
+RIG = "firmware/rigs/nuscenes6.json"
+DT = f"{BUILD}/bin/drivetok"
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lib"))
+from checks import check, finish  # noqa: E402
+
+
+def run(args, timeout=120):
+    p = subprocess.run(args, capture_output=True, text=True, timeout=timeout)
+    return p.returncode, p.stdout + p.stderr
+
+
+def last_line(out):
+    lines = [l for l in out.strip().splitlines() if l.strip()]
+    return lines[-1] if lines else ""
+
+
+def crafted_dtraw(path):
+    """The issue's 448 bytes: RGB24 64x2, stride 2^32 - 64 (plane 0 is 2^32 + 128 bytes,
+    which a 32-bit header check saw as 128)."""
+    fields = struct.pack("<11I", 1, 64, 3, 64, 2, 0xFFFFFFC0, 0, 0, 0, 192, 128)
+    with open(path, "wb") as f:
+        f.write(b"DTRAW\0\0\0" + fields + bytes(448 - 8 - len(fields)))
+
+
+def check_recordings(work, base):
+    bad = f"{work}/crafted.dtraw"
+    crafted_dtraw(bad)
+    rc, out = run(base + ["--frames", "1", "--cam", f"replay:{bad}", "--out", f"{work}/x.dtt"])
+    check("crafted .dtraw (huge stride): clear error, exit 1",
+          rc == 1 and "crafted.dtraw" in out and "bytes per frame" in out, f"exit {rc}: {last_line(out)}")
+
+    rec, out_dir = f"{work}/rec", f"{work}/tail"
+    os.mkdir(rec); os.mkdir(out_dir)
+    rc, out = run(base + ["--frames", "3", "--record", rec, "--out", f"{work}/x.dtt"])
+    cams = sorted(glob.glob(f"{rec}/*.dtraw"))
+    with open(cams[0], "ab") as f:
+        f.write(b"\x01" * 1000)  # a recorder killed in the middle of frame 3
+    replay = sum((["--cam", f"replay:{rec}/{os.path.basename(c)}"] for c in sorted(cams, key=cam_order)), [])
+    rc, out = run(base + ["--frames", "0", "--out-dir", out_dir] + replay)
+    n = len(glob.glob(f"{out_dir}/*.dtt"))
+    check("recording with a partial last frame: its whole frames replay, with a warning",
+          rc == 0 and n == 3 and "partial frame" in out and "replaying the 3 whole frames" in out,
+          f"exit {rc}, {n} sets: {[l for l in out.splitlines() if 'partial' in l][:1]}")
+
+
+ORDER = ["CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"]
+
+
+def cam_order(path):
+    return ORDER.index(os.path.basename(path)[:-len(".dtraw")])
+
+
+def main():
+    work = tempfile.mkdtemp(prefix="dt-faults-")
+    try:
+        w, m = f"{work}/w.safetensors", f"{work}/m.dtm"
+        subprocess.run([f"{BUILD}/bin/dt-init", "--preset", "tiny", "--seed", "5", "-o", w], check=True)
+        subprocess.run([f"{BUILD}/bin/dt-quant", "--precision", "fp32", w, "-o", m], check=True, capture_output=True)
+        base = [DT, "--model", m, "--rig", RIG, "--log-every", "0"]
+        check_recordings(work, base)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return finish("stream-faults")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
