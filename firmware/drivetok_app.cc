@@ -8,6 +8,7 @@
 #include "firmware/drivetok_loop.h"
 #include "firmware/drivetok_report.h"
 #include "firmware/drivetok_setup.h"
+#include "firmware/stop_signals.h"
 #include "host/cli.h"
 
 namespace dtrt {
@@ -15,6 +16,7 @@ namespace dtrt {
 int drivetok_main(int argc, char** argv, const DrivetokHooks* hooks) {
   DrivetokArgs a;
   if (const int rc = parse_drivetok_args(argc, argv, &a); rc != kCliContinue) return rc;
+  const StopSignals signals;  // before anything is opened: a SIGINT in start-up still shuts down cleanly
   Drivetok d;
   const Status s = set_up_drivetok(a, hooks, &d);
   if (!s.ok()) {

@@ -3,36 +3,11 @@
 #include <cstdio>
 #include <cstring>
 
+#include "firmware/stop_signals.h"
+
 namespace dtrt {
 
 namespace {
-
-volatile sig_atomic_t g_stop = 0;
-volatile sig_atomic_t g_signal = 0;
-
-void on_signal(int sig) {
-  g_stop = 1;
-  g_signal = sig;
-}
-
-// SIGINT / SIGTERM set the stop flag for the lifetime of this object (no SA_RESTART:
-// poll() returns EINTR and the loop sees the flag).
-struct StopSignals {
-  struct sigaction old_int, old_term;
-  StopSignals() {
-    g_stop = 0, g_signal = 0;
-    struct sigaction sa;
-    std::memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int);
-    sigaction(SIGTERM, &sa, &old_term);
-  }
-  ~StopSignals() {
-    sigaction(SIGINT, &old_int, nullptr);
-    sigaction(SIGTERM, &old_term, nullptr);
-  }
-};
 
 double ms(uint64_t ns) { return static_cast<double>(ns) * 1e-6; }
 
@@ -112,11 +87,11 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
   uint32_t last_valid = all;
   bool reported_empty = false;
   FrameSet set;
-  StopSignals signals;
+  const volatile sig_atomic_t* stop = StopSignals::flag();
   if (hooks && hooks->started) hooks->started(hooks->ctx);
-  while ((a.frames == 0 || c->sets < a.frames) && !g_stop) {
+  while ((a.frames == 0 || c->sets < a.frames) && !*stop) {
     const long f = c->sets++;
-    d->sync.collect(&set, &g_stop);
+    d->sync.collect(&set, stop);
     if (set.stopped) {
       d->sync.release(&set);
       break;
@@ -153,7 +128,7 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
     if (ended) break;
   }
   if (hooks && hooks->finished) hooks->finished(hooks->ctx, c->sets);
-  c->signal = g_signal;
+  c->signal = StopSignals::signal_seen();
 }
 
 }  // namespace dtrt

@@ -1,7 +1,8 @@
 // drivetok's frame loop: per frame set, collect one frame per camera (frame sync),
 // preprocess each into the model input, run the Pipeline with the cameras that
 // delivered (camera_valid), publish the scene tokens to every sink, log. Nothing here
-// allocates; SIGINT / SIGTERM stop it between sets (or inside a wait).
+// allocates; SIGINT / SIGTERM stop it between sets (or inside a wait): the caller holds a
+// StopSignals (firmware/stop_signals.h) for the whole run, set-up included.
 #pragma once
 #include <csignal>
 #include <vector>

@@ -84,14 +84,21 @@ uint64_t ring_checksum(const uint8_t* bytes, size_t n);
 class ShmRingSink final : public TokenSink {
  public:
   ~ShmRingSink() override { close(); }
-  // Creates (or replaces) the segment for payloads of payload_bytes.
+  // Creates the segment for payloads of payload_bytes and holds an exclusive flock on it
+  // until close(): a live ring of the same name (its lock held) is refused; a stale one
+  // (lock free: its writer died) is unlinked and replaced. The pages are reserved with
+  // posix_fallocate first, so a full /dev/shm is an error here, not SIGBUS later.
   Status open(const char* name, uint32_t slots, size_t payload_bytes);
   Status publish(const TokenFileHeader& header, const void* payload) override;
   void close() override;  // marks the ring stopped, unmaps, unlinks the name
   void describe(char* buf, size_t n) const override;
 
  private:
+  Status create_locked_segment(int* fd);
+  void init_segment();
+
   char name_[128] = {0};
+  int lock_fd_ = -1;
   uint8_t* base_ = nullptr;
   size_t bytes_ = 0;
   uint32_t slots_ = 0, slot_bytes_ = 0;
@@ -99,24 +106,33 @@ class ShmRingSink final : public TokenSink {
   uint64_t next_ = 0;
 };
 
-// The consumer's side, for the reader example and the tests.
+// The consumer's side, for the reader example and the tests. The ring's sizes are copied
+// out of the segment once, at open, and validated; every slot read after that is checked
+// against them (its frame index, its token header's payload size), never against sizes
+// read again from shared memory that another process may change.
 class ShmRingReader {
  public:
   ~ShmRingReader() { close(); }
   Status open(const char* name);
+  // The same checks on a segment already in memory (the fuzz target; not owned).
+  Status attach(const uint8_t* base, size_t bytes);
   void close();
   // The newest frame set if it is newer than *last_index (or any, when *last_index is
   // UINT64_MAX): header + payload copied into out (≥ 64 + payload_bytes() bytes).
   // Returns kOk with *got = true on a consistent copy; *got = false when nothing new.
   Status read_latest(uint64_t* last_index, uint8_t* out, size_t out_bytes, bool* got, uint64_t* torn_retries);
-  size_t payload_bytes() const { return hdr_ ? hdr_->payload_bytes : 0; }
+  size_t payload_bytes() const { return payload_bytes_; }
   bool writer_stopped() const { return hdr_ && hdr_->state.load(std::memory_order_acquire) == 2; }
   uint64_t published() const { return hdr_ ? hdr_->published.load(std::memory_order_acquire) : 0; }
 
  private:
-  uint8_t* base_ = nullptr;
+  Status check_copy(uint64_t k, uint64_t frame_index, const uint8_t* out) const;
+
+  const uint8_t* base_ = nullptr;
   size_t bytes_ = 0;
-  ShmRingHeader* hdr_ = nullptr;
+  bool mapped_ = false;
+  const ShmRingHeader* hdr_ = nullptr;  // only its atomics (published, state) are read live
+  uint32_t slots_ = 0, slot_bytes_ = 0, payload_bytes_ = 0;
 };
 
 }  // namespace dtrt

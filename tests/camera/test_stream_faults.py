@@ -5,6 +5,9 @@ reaction, never a signal.
 
 - recordings: a crafted .dtraw with a huge stride is refused; a recording with a partial
   last frame replays its whole frames with a warning;
+- the shm ring: a second drivetok on a live ring's name is refused (the first keeps its
+  ring), a stale segment is reclaimed, a /dev/shm too small is a clear error at start-up
+  (not SIGBUS) and leaves no segment; a closed stdout is not a SIGPIPE;
 
   tests/camera/test_stream_faults.py [BUILD_DIR]"""
 import glob, os, re, shutil, struct, subprocess, sys, tempfile, time
@@ -55,6 +58,56 @@ def check_recordings(work, base):
           f"exit {rc}, {n} sets: {[l for l in out.splitlines() if 'partial' in l][:1]}")
 
 
+def synthetic(fps, n=6):
+    return sum((["--cam", f"synthetic,fps={fps}"] for _ in range(n)), [])
+
+
+def check_ring_ownership(work, base):
+    shm = f"/dt-live-{os.getpid()}"
+    first = subprocess.Popen(base + ["--frames", "0", "--shm", shm] + synthetic(10),
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    for _ in range(100):  # until the first ring exists
+        if os.path.exists(f"/dev/shm{shm}"):
+            break
+        time.sleep(0.05)
+    rc, out = run(base + ["--frames", "1", "--shm", shm], timeout=60)
+    alive = first.poll() is None and os.path.exists(f"/dev/shm{shm}")
+    first.terminate()
+    fout, _ = first.communicate(timeout=20)
+    check("a second drivetok on a live --shm name: refused, exit 1, the first keeps its ring",
+          rc == 1 and "a live ring of that name is in use" in out and alive and first.returncode == 0,
+          f"exit {rc}: {last_line(out)}; first alive {alive}, exit {first.returncode}")
+
+    stale = f"/dt-stale-{os.getpid()}"
+    with open(f"/dev/shm{stale}", "wb") as f:  # what a drivetok killed with SIGKILL leaves
+        f.write(b"DTRING\0\0" + bytes(4096))
+    rc, out = run(base + ["--frames", "1", "--shm", stale])
+    check("a stale ring of the same name: reclaimed with a message, exit 0, unlinked at exit",
+          rc == 0 and "reclaiming a stale ring" in out and not os.path.exists(f"/dev/shm{stale}"),
+          f"exit {rc}: {[l for l in out.splitlines() if 'stale' in l][:1]}")
+
+    small = f"/dt-small-{os.getpid()}"
+    script = ("mount -t tmpfs -o size=64k tmpfs /dev/shm || exit 99; \"$@\"; rc=$?; "
+              f"ls /dev/shm | grep -q dt-small && exit 98; exit $rc")
+    p = subprocess.run(["unshare", "-m", "sh", "-c", script, "sh"] + base + ["--frames", "1", "--shm", small],
+                       capture_output=True, text=True, timeout=60)
+    if p.returncode == 99 or "unshare" in p.stderr and "Operation not permitted" in p.stderr:
+        print("note: no mount namespace here: the 64 KB /dev/shm check did not run")
+    else:
+        out = p.stdout + p.stderr
+        check("a /dev/shm too small for the ring: clear error at start-up, exit 1, no segment left",
+              p.returncode == 1 and "cannot reserve" in out and "No space left" in out,
+              f"exit {p.returncode}: {last_line(out)}")
+
+
+def check_closed_stdout(work, base):
+    p = subprocess.Popen(base + ["--frames", "3", "--log-every", "1", "--out", f"{work}/pipe.dtt"],
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    p.stdout.close()  # the log's reader went away
+    rc = p.wait(timeout=60)
+    check("stdout closed by its reader: no SIGPIPE, the run completes", rc == 0, f"exit {rc}")
+
+
 ORDER = ["CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"]
 
 
@@ -70,6 +123,8 @@ def main():
         subprocess.run([f"{BUILD}/bin/dt-quant", "--precision", "fp32", w, "-o", m], check=True, capture_output=True)
         base = [DT, "--model", m, "--rig", RIG, "--log-every", "0"]
         check_recordings(work, base)
+        check_ring_ownership(work, base)
+        check_closed_stdout(work, base)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("stream-faults")
