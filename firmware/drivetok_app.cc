@@ -13,6 +13,25 @@
 
 namespace dtrt {
 
+namespace {
+
+// A sink that failed now and then is a counted fault (exit 0); one that never published
+// a single set of a run that tokenised some is a failed run (exit 1).
+bool some_sink_never_published(const Drivetok& d, const LoopCounts& c) {
+  bool never = false;
+  for (size_t i = 0; i < d.sinks.size(); ++i)
+    if (c.tokenised > 0 && d.sink_retry[i].published == 0) {
+      char desc[160];
+      d.sinks[i]->describe(desc, sizeof desc);
+      std::fprintf(stderr, "drivetok: sink %s published nothing in %ld tokenised frame set(s): %s\n", desc, c.tokenised,
+                   d.sink_retry[i].last_error.message);
+      never = true;
+    }
+  return never;
+}
+
+}  // namespace
+
 int drivetok_main(int argc, char** argv, const DrivetokHooks* hooks) {
   DrivetokArgs a;
   if (const int rc = parse_drivetok_args(argc, argv, &a); rc != kCliContinue) return rc;
@@ -28,6 +47,7 @@ int drivetok_main(int argc, char** argv, const DrivetokHooks* hooks) {
   d.stop_all();
   print_drivetok_report(a, d, counts);
   if (counts.rc) return counts.rc;
+  if (some_sink_never_published(d, counts)) return kExitError;
   return counts.tokenised == 0 && counts.sets > 0 && !counts.signal ? 3 : kExitOk;
 }
 

@@ -42,14 +42,36 @@ uint32_t preprocess_set(Drivetok* d, const FrameSet& set) {
   return valid;
 }
 
-Status publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f) {
+// Every sink gets the set on its own: a failing one is counted, logged and backed off
+// (firmware/sink_retry.h); the others go on. Never stops the loop.
+void publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f) {
   TokenFileHeader h = d->proto;
   h.frame_id = static_cast<uint64_t>(f);
   h.capture_timestamp_ns = set.t_first;
   h.camera_valid = valid;
   const void* tokens = d->pipe.pipe->scene_tokens().data;
-  for (auto& sk : d->sinks) DTRT_RETURN_IF_ERROR(sk->publish(h, tokens));
-  return Status::Ok();
+  for (size_t i = 0; i < d->sinks.size(); ++i) {
+    SinkRetry& r = d->sink_retry[i];
+    if (!r.due(f)) {
+      r.skipped_one();
+      continue;
+    }
+    const Status s = d->sinks[i]->publish(h, tokens);
+    char desc[160];
+    if (s.ok() && r.consecutive) {
+      d->sinks[i]->describe(desc, sizeof desc);
+      std::fprintf(stderr, "drivetok: set %ld: sink %s recovered after %u failure(s)\n", f, desc, r.consecutive);
+    }
+    if (s.ok()) {
+      r.succeeded();
+      continue;
+    }
+    r.failed(f, s);
+    d->sinks[i]->describe(desc, sizeof desc);
+    if (r.consecutive == 1 || r.consecutive % 16 == 0)
+      std::fprintf(stderr, "drivetok: set %ld: sink %s failed (%llu so far): %s; the other sinks go on, retrying it "
+                   "with back-off\n", f, desc, static_cast<unsigned long long>(r.failures), s.message);
+  }
 }
 
 struct SetTimes {
@@ -114,7 +136,7 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
     if (valid != all) ++c->partial;
     Status s = d->pipe.pipe->run(valid);
     t.pub = monotonic_ns();
-    if (s.ok()) s = publish(d, set, valid, f);
+    if (s.ok()) publish(d, set, valid, f);
     if (!s.ok()) {
       std::fprintf(stderr, "drivetok: %s\n", s.message);
       c->rc = 1;

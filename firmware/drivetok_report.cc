@@ -52,6 +52,19 @@ void print_cameras(const Drivetok& d) {
   }
 }
 
+// Per sink: sets published, failed attempts, sets skipped while backing off, the last error.
+void print_sinks(const Drivetok& d) {
+  for (size_t i = 0; i < d.sinks.size(); ++i) {
+    const SinkRetry& r = d.sink_retry[i];
+    char desc[160];
+    d.sinks[i]->describe(desc, sizeof desc);
+    std::printf("drivetok: sink %s: published %llu, failed %llu, skipped %llu (backing off)%s%s\n", desc,
+                static_cast<unsigned long long>(r.published), static_cast<unsigned long long>(r.failures),
+                static_cast<unsigned long long>(r.skipped), r.failures ? "; last error: " : "",
+                r.failures ? r.last_error.message : "");
+  }
+}
+
 }  // namespace
 
 void print_drivetok_report(const DrivetokArgs& a, const Drivetok& d, const LoopCounts& c) {
@@ -82,6 +95,7 @@ void print_drivetok_report(const DrivetokArgs& a, const Drivetok& d, const LoopC
               c.sets, c.tokenised, c.partial, c.empty,
               c.signal ? (c.signal == SIGINT ? "; stopped by SIGINT" : "; stopped by SIGTERM") : "");
   print_cameras(d);
+  print_sinks(d);
   std::printf("drivetok: stopped every camera and closed the sinks\n");
 }
 

@@ -129,6 +129,7 @@ Status open_sinks(const DrivetokArgs& a, Drivetok* d) {
     for (uint32_t c = 0; c < d->n_cams(); ++c)
       DTRT_RETURN_IF_ERROR(d->cams[c].record_to((a.record + "/" + d->rig.cams[c].name + ".dtraw").c_str()));
   }
+  d->sink_retry.assign(d->sinks.size(), SinkRetry());
   for (auto& sk : d->sinks) {
     char desc[256];
     sk->describe(desc, sizeof desc);

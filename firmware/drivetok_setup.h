@@ -11,6 +11,7 @@
 #include "firmware/drivetok_app.h"
 #include "firmware/drivetok_args.h"
 #include "firmware/frame_sync.h"
+#include "firmware/sink_retry.h"
 #include "firmware/token_sink.h"
 #include "host/host_runtime.h"
 #include "host/thread_pool.h"
@@ -27,6 +28,7 @@ struct Drivetok {
   HostPipeline pipe;
   double init_s = 0;
   std::vector<std::unique_ptr<TokenSink>> sinks;
+  std::vector<SinkRetry> sink_retry;  // one per sink: failures, back-off (firmware/sink_retry.h)
   FileSink* file_sink = nullptr;  // one of `sinks`, or null
   TokenFileHeader proto;          // the token header every frame set starts from
   FrameSync sync;

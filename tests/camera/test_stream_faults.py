@@ -8,6 +8,8 @@ reaction, never a signal.
 - the shm ring: a second drivetok on a live ring's name is refused (the first keeps its
   ring), a stale segment is reclaimed, a /dev/shm too small is a clear error at start-up
   (not SIGBUS) and leaves no segment; a closed stdout is not a SIGPIPE;
+- sinks are independent: a file sink that fails is counted, backed off and retried while
+  the shm ring gets every set; a sink that never publishes makes the run exit 1;
 
   tests/camera/test_stream_faults.py [BUILD_DIR]"""
 import glob, os, re, shutil, struct, subprocess, sys, tempfile, time
@@ -108,6 +110,27 @@ def check_closed_stdout(work, base):
     check("stdout closed by its reader: no SIGPIPE, the run completes", rc == 0, f"exit {rc}")
 
 
+def check_sinks_independent(work, base):
+    od, shm = f"{work}/sinkfail", f"/dt-sinks-{os.getpid()}"
+    os.mkdir(od)
+    for k in (5, 6):  # a directory where the sink's temporary file should go: that write fails
+        os.mkdir(f"{od}/tokens_{k:06d}.dtt.tmp")
+    rc, out = run(base + ["--frames", "10", "--out-dir", od, "--shm", shm])
+    files = sorted(int(f[-10:-4]) for f in glob.glob(f"{od}/tokens_*.dtt"))
+    ring = re.search(r"sink shared-memory ring \S+ \(.*?\): published (\d+), failed (\d+)", out)
+    fsink = re.search(r"sink files .*?: published (\d+), failed (\d+), skipped (\d+)", out)
+    check("a failing file sink: counted, backed off, recovered; the ring gets every set; exit 0",
+          rc == 0 and files == [0, 1, 2, 3, 4, 8, 9] and ring and ring.groups() == ("10", "0") and
+          fsink and fsink.groups() == ("7", "2", "1") and "recovered after 2 failure(s)" in out and
+          "the other sinks go on" in out,
+          f"exit {rc}, files {files}, ring {ring and ring.groups()}, file sink {fsink and fsink.groups()}")
+
+    os.mkdir(f"{work}/never.dtt.tmp")
+    rc, out = run(base + ["--frames", "3", "--out", f"{work}/never.dtt", "--shm", shm])
+    check("a sink that never publishes: the run exits 1 and says so",
+          rc == 1 and "published nothing in 3 tokenised frame set(s)" in out, f"exit {rc}: {last_line(out)}")
+
+
 ORDER = ["CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"]
 
 
@@ -125,6 +148,7 @@ def main():
         check_recordings(work, base)
         check_ring_ownership(work, base)
         check_closed_stdout(work, base)
+        check_sinks_independent(work, base)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("stream-faults")
