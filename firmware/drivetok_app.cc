@@ -48,6 +48,11 @@ int drivetok_main(int argc, char** argv, const DrivetokHooks* hooks) {
   print_drivetok_report(a, d, counts);
   if (counts.rc) return counts.rc;
   if (some_sink_never_published(d, counts)) return kExitError;
+  if (counts.tokenised > 0 && counts.nonfinite == counts.tokenised) {
+    std::fprintf(stderr, "drivetok: every tokenised frame set (%ld) had non-finite scene tokens: the model or its "
+                 "input is broken\n", counts.tokenised);
+    return kExitError;
+  }
   return counts.tokenised == 0 && counts.sets > 0 && !counts.signal ? 3 : kExitOk;
 }
 

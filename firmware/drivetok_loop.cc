@@ -1,5 +1,6 @@
 #include "firmware/drivetok_loop.h"
 
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 
@@ -44,8 +45,9 @@ uint32_t preprocess_set(Drivetok* d, const FrameSet& set) {
 
 // Every sink gets the set on its own: a failing one is counted, logged and backed off
 // (firmware/sink_retry.h); the others go on. Never stops the loop.
-void publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f) {
+void publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f, bool frame_ok) {
   TokenFileHeader h = d->proto;
+  h.frame_ok = frame_ok ? 1 : 0;
   h.frame_id = static_cast<uint64_t>(f);
   h.capture_timestamp_ns = set.t_first;
   h.camera_valid = valid;
@@ -72,6 +74,20 @@ void publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f) {
       std::fprintf(stderr, "drivetok: set %ld: sink %s failed (%llu so far): %s; the other sinks go on, retrying it "
                    "with back-off\n", f, desc, static_cast<unsigned long long>(r.failures), s.message);
   }
+}
+
+// Non-finite scene tokens (a broken model or input) are a per-frame fault: counted, logged,
+// and published with frame_ok = 0 so that no consumer takes them for a scene.
+long count_nonfinite(const TensorView& t) {
+  const float* v = t.f32();
+  long bad = 0;
+  for (int64_t i = 0; i < t.numel(); ++i) bad += !std::isfinite(v[i]);
+  return bad;
+}
+
+void log_nonfinite(long f, long bad, long so_far) {
+  std::fprintf(stderr, "drivetok: set %ld: %ld non-finite scene token value(s): a frame fault, published with "
+               "frame_ok = 0 (%ld such set(s) so far)\n", f, bad, so_far);
 }
 
 struct SetTimes {
@@ -136,7 +152,11 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
     if (valid != all) ++c->partial;
     Status s = d->pipe.pipe->run(valid);
     t.pub = monotonic_ns();
-    if (s.ok()) publish(d, set, valid, f);
+    if (s.ok()) {
+      const long bad = count_nonfinite(d->pipe.pipe->scene_tokens());
+      if (bad && (++c->nonfinite == 1 || (a.log_every && f % a.log_every == 0))) log_nonfinite(f, bad, c->nonfinite);
+      publish(d, set, valid, f, bad == 0);
+    }
     if (!s.ok()) {
       std::fprintf(stderr, "drivetok: %s\n", s.message);
       c->rc = 1;

@@ -13,6 +13,7 @@ namespace dtrt {
 
 struct LoopCounts {
   long sets = 0, tokenised = 0, partial = 0, empty = 0;
+  long nonfinite = 0;  // tokenised sets whose scene tokens were not all finite: published with frame_ok = 0
   std::vector<double> run_s = std::vector<double>(4096);  // the last 4096 Pipeline::run times, seconds
   long n_runs = 0;
   int signal = 0;  // SIGINT / SIGTERM when one stopped the loop

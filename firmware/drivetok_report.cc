@@ -94,6 +94,9 @@ void print_drivetok_report(const DrivetokArgs& a, const Drivetok& d, const LoopC
   std::printf("drivetok: frame sets  %ld: tokenised %ld (%ld with cameras missing), not tokenised %ld (no camera)%s\n",
               c.sets, c.tokenised, c.partial, c.empty,
               c.signal ? (c.signal == SIGINT ? "; stopped by SIGINT" : "; stopped by SIGTERM") : "");
+  if (c.nonfinite)
+    std::printf("drivetok: frame faults %ld set(s) with non-finite scene tokens, published with frame_ok = 0\n",
+                c.nonfinite);
   print_cameras(d);
   print_sinks(d);
   std::printf("drivetok: stopped every camera and closed the sinks\n");

@@ -53,8 +53,14 @@ Status check_frame(const ShmRingReader& rd, const std::vector<uint8_t>& buf, uin
     finite = finite && std::isfinite(t[i]);
     sum += t[i], sq += static_cast<double>(t[i]) * t[i];
   }
+  if (!h.frame_ok) {  // the writer flagged a frame fault: not a scene, but not a broken ring either
+    if (!quiet)
+      std::printf("dt-token-reader: set %llu cameras 0x%02x frame fault (frame_ok = 0, non-finite tokens): skipped\n",
+                  static_cast<unsigned long long>(h.frame_id), h.camera_valid);
+    return Status::Ok();
+  }
   if (!finite)
-    return make_status(StatusCode::kInvalidArgument, "frame set %llu has non-finite tokens",
+    return make_status(StatusCode::kInvalidArgument, "frame set %llu has non-finite tokens but frame_ok = 1",
                        static_cast<unsigned long long>(h.frame_id));
   const double mean = sum / static_cast<double>(n);
   const double age_ms = static_cast<double>(monotonic_ns() - h.capture_timestamp_ns) * 1e-6;

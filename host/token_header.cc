@@ -43,11 +43,11 @@ Status validate_token_header(const TokenFileHeader& h) {
   if (std::memcmp(h.magic, kMagic, sizeof kMagic) != 0)
     return TOK_ERR(kBad, "bad magic (not a DTTOKEN file)");
   if (h.version == 0) return TOK_ERR(kBad, "version 0 is invalid");
-  if (h.version != kTokenFileVersion)
-    return TOK_ERR(StatusCode::kUnsupported, "version %u, this reader supports version %u", h.version,
-                   kTokenFileVersion);
+  if (h.version < kTokenFileOldestVersion || h.version > kTokenFileVersion)
+    return TOK_ERR(StatusCode::kUnsupported, "version %u, this reader supports versions %u to %u", h.version,
+                   kTokenFileOldestVersion, kTokenFileVersion);
   if (h.header_bytes != kTokenHeaderBytes)
-    return TOK_ERR(kBad, "header_bytes %u, must be %u for version 1", h.header_bytes, kTokenHeaderBytes);
+    return TOK_ERR(kBad, "header_bytes %u, must be %u", h.header_bytes, kTokenHeaderBytes);
   if (!dtype_is_valid(h.dtype)) return TOK_ERR(kBad, "unknown dtype %u", h.dtype);
   if (!token_dtype_supported(h.dtype))
     return TOK_ERR(StatusCode::kUnsupported, "dtype %s is not a token dtype (F32, BF16 or I8)",
@@ -65,7 +65,9 @@ Status validate_token_header(const TokenFileHeader& h) {
     return TOK_ERR(kBad, "channels %u out of range [1, %u]", h.channels, kMaxChannels);
   if (h.camera_valid >> kMaxCams)
     return TOK_ERR(kBad, "camera_valid 0x%x has bits above camera %u", h.camera_valid, kMaxCams - 1);
-  if (h.reserved[0] || h.reserved[1]) return TOK_ERR(kBad, "reserved fields must be zero");
+  if (h.frame_ok > 1 || (h.version == 1 && h.frame_ok != 1))
+    return TOK_ERR(kBad, "frame_ok %u must be 0 or 1 (version 1 has no such field: 1)", h.frame_ok);
+  if (h.reserved) return TOK_ERR(kBad, "reserved fields must be zero");
   return Status::Ok();
 }
 
@@ -89,8 +91,8 @@ void encode_token_header(const TokenFileHeader& h, uint8_t out[64]) {
   put32(out + 44, h.grid_h);
   put32(out + 48, h.grid_w);
   put32(out + 52, h.channels);
-  put32(out + 56, h.reserved[0]);
-  put32(out + 60, h.reserved[1]);
+  put32(out + 56, h.version == 1 ? 0 : h.frame_ok);  // version 1: a reserved zero word
+  put32(out + 60, h.reserved);
 }
 
 Status decode_token_header(const uint8_t* bytes, size_t size, TokenFileHeader* out) {
@@ -110,8 +112,12 @@ Status decode_token_header(const uint8_t* bytes, size_t size, TokenFileHeader* o
   h.grid_h = get32(bytes + 44);
   h.grid_w = get32(bytes + 48);
   h.channels = get32(bytes + 52);
-  h.reserved[0] = get32(bytes + 56);
-  h.reserved[1] = get32(bytes + 60);
+  h.frame_ok = get32(bytes + 56);
+  if (h.version == 1) {  // no frame_ok yet: its word is reserved, zero
+    if (h.frame_ok != 0) return TOK_ERR(StatusCode::kInvalidArgument, "reserved fields must be zero");
+    h.frame_ok = 1;
+  }
+  h.reserved = get32(bytes + 60);
   DTRT_RETURN_IF_ERROR(validate_token_header(h));
   *out = h;
   return Status::Ok();

@@ -11,7 +11,10 @@
 
 namespace dtrt {
 
-constexpr uint32_t kTokenFileVersion = 1;
+// Version 2 added frame_ok (offset 56, where version 1 has a reserved zero word); readers
+// take both, a version-1 header reading as frame_ok = 1.
+constexpr uint32_t kTokenFileVersion = 2;
+constexpr uint32_t kTokenFileOldestVersion = 1;
 constexpr uint32_t kTokenHeaderBytes = 64;
 
 struct TokenFileHeader {
@@ -25,7 +28,8 @@ struct TokenFileHeader {
   float scale = 1.0f;         // value = stored · scale for I8; exactly 1.0 for F32 / BF16
   uint32_t grid_h = 32, grid_w = 32;
   uint32_t channels = 0;      // C, the token width (c_tok)
-  uint32_t reserved[2] = {0, 0};  // must be zero
+  uint32_t frame_ok = 1;      // 1: every token finite; 0: a per-frame fault (non-finite tokens), do not use
+  uint32_t reserved = 0;      // must be zero
 };
 static_assert(sizeof(TokenFileHeader) == 64, "TokenFileHeader is a file format");
 
@@ -34,7 +38,8 @@ static_assert(sizeof(TokenFileHeader) == 64, "TokenFileHeader is a file format")
 size_t token_payload_bytes(const TokenFileHeader& h);
 
 // Every field: magic, version, header_bytes, dtype (F32/BF16/I8), scale, grid 32×32,
-// channels in [1, 65536], camera_valid bits below kMaxCams, reserved zero. Returns
+// channels in [1, 65536], camera_valid bits below kMaxCams, frame_ok 0 or 1 (1 in version
+// 1), reserved zero. Returns
 // kInvalidArgument (malformed) or kUnsupported (newer version, non-token dtype) with a
 // message naming the field; file readers add kIoError and kShapeMismatch (channels).
 Status validate_token_header(const TokenFileHeader& h);

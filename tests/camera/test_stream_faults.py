@@ -10,6 +10,9 @@ reaction, never a signal.
   (not SIGBUS) and leaves no segment; a closed stdout is not a SIGPIPE;
 - sinks are independent: a file sink that fails is counted, backed off and retried while
   the shm ring gets every set; a sink that never publishes makes the run exit 1;
+- non-finite scene tokens (a model whose weights overflow) are a per-frame fault: the
+  token file says frame_ok = 0 (version 2), the log counts them, and a run where every
+  set was faulty exits 1;
 
   tests/camera/test_stream_faults.py [BUILD_DIR]"""
 import glob, os, re, shutil, struct, subprocess, sys, tempfile, time
@@ -131,6 +134,31 @@ def check_sinks_independent(work, base):
           rc == 1 and "published nothing in 3 tokenised frame set(s)" in out, f"exit {rc}: {last_line(out)}")
 
 
+def overflowing_checkpoint(src, dst):
+    """The checkpoint with patchify's weights at 3e38: finite, but its outputs overflow."""
+    import json
+    import numpy as np
+    b = bytearray(open(src, "rb").read())
+    n = struct.unpack("<Q", b[:8])[0]
+    a, e = json.loads(b[8:8 + n])["patchify.proj.weight"]["data_offsets"]
+    b[8 + n + a:8 + n + e] = np.full((e - a) // 4, 3e38, dtype="<f4").tobytes()
+    open(dst, "wb").write(b)
+
+
+def check_nonfinite_tokens(work, base, w):
+    overflowing_checkpoint(w, f"{work}/inf.safetensors")
+    subprocess.run([f"{BUILD}/bin/dt-quant", "--precision", "fp32", f"{work}/inf.safetensors", "-o", f"{work}/inf.dtm"],
+                   check=True, capture_output=True)
+    cmd = [a if a != base[2] else f"{work}/inf.dtm" for a in base]
+    rc, out = run(cmd + ["--frames", "2", "--out", f"{work}/inf.dtt"])
+    b = open(f"{work}/inf.dtt", "rb").read()
+    version, frame_ok = struct.unpack_from("<I", b, 8)[0], struct.unpack_from("<I", b, 56)[0]
+    check("non-finite scene tokens: a frame fault (frame_ok = 0 in the file), counted, exit 1 when every set has it",
+          rc == 1 and version == 2 and frame_ok == 0 and "non-finite scene token value(s): a frame fault" in out and
+          "frame faults 2 set(s)" in out and "every tokenised frame set (2) had non-finite" in out,
+          f"exit {rc}, version {version}, frame_ok {frame_ok}: {last_line(out)}")
+
+
 ORDER = ["CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"]
 
 
@@ -149,6 +177,7 @@ def main():
         check_ring_ownership(work, base)
         check_closed_stdout(work, base)
         check_sinks_independent(work, base)
+        check_nonfinite_tokens(work, base, w)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("stream-faults")

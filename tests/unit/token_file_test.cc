@@ -48,7 +48,7 @@ TEST(TokenFile, HeaderLayoutIsFixed) {
   uint8_t b[64];
   encode_token_header(h, b);
   EXPECT_EQ(std::memcmp(b, "DTTOKEN\0", 8), 0);
-  EXPECT_EQ(b[8], 1);    // version
+  EXPECT_EQ(b[8], 2);    // version
   EXPECT_EQ(b[12], 64);  // header_bytes
   EXPECT_EQ(b[16], 0x08);  // frame_id, little-endian
   EXPECT_EQ(b[23], 0x01);
@@ -125,8 +125,8 @@ TEST(TokenFile, WrongMagicAndVersion) {
   bad[7] = 'X';  // the NUL is part of the magic
   EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "bad magic"));
   bad = b;
-  bad[8] = 2;
-  EXPECT_TRUE(parse_fails(bad, StatusCode::kUnsupported, "version 2"));
+  bad[8] = 3;
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kUnsupported, "version 3"));
   bad = b;
   bad[8] = 0;
   EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "version 0"));
@@ -202,7 +202,7 @@ TEST(TokenFile, WrongChannelsAndFields) {
   h.camera_valid = 1u << 8;
   EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 8 * 4), StatusCode::kInvalidArgument, "camera_valid"));
   h = f32_header(8);
-  h.reserved[1] = 1;
+  h.reserved = 1;
   EXPECT_TRUE(parse_fails(file_bytes(h, 32 * 32 * 8 * 4), StatusCode::kInvalidArgument, "reserved"));
   EXPECT_EQ(token_payload_bytes(h), 0u);
 }
@@ -219,6 +219,34 @@ TEST(TokenFile, WriteRejectsBadHeaders) {
   FILE* f = std::fopen(path.c_str(), "rb");
   EXPECT_EQ(f, nullptr);
   if (f) std::fclose(f);
+}
+
+}  // namespace
+}  // namespace dtrt
+
+namespace dtrt {
+namespace {
+
+// Version 2's frame_ok (issue 15): written and read back; a version-1 file (the word at
+// offset 56 reserved, zero) still reads, as frame_ok = 1; other values are malformed.
+TEST(TokenFile, FrameOkFlagAndVersionOneStillReads) {
+  TokenFileHeader h = f32_header(8);
+  h.frame_ok = 0;
+  Bytes b = file_bytes(h, 32 * 32 * 8 * 4);
+  EXPECT_EQ(b[56], 0);
+  TokenFileHeader got;
+  ASSERT_TRUE(parse_token_file(b.data(), b.size(), &got, nullptr).ok());
+  EXPECT_EQ(got.version, 2u);
+  EXPECT_EQ(got.frame_ok, 0u);
+  b[56] = 2;
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "frame_ok 2"));
+  Bytes v1 = file_bytes(f32_header(8), 32 * 32 * 8 * 4);
+  v1[8] = 1, v1[56] = 0;  // exactly what a version-1 writer wrote
+  ASSERT_TRUE(parse_token_file(v1.data(), v1.size(), &got, nullptr).ok());
+  EXPECT_EQ(got.version, 1u);
+  EXPECT_EQ(got.frame_ok, 1u);
+  v1[56] = 1;  // reserved in version 1
+  EXPECT_TRUE(parse_fails(v1, StatusCode::kInvalidArgument, "reserved"));
 }
 
 }  // namespace
