@@ -10,6 +10,7 @@
 #include "firmware/drivetok_setup.h"
 #include "firmware/stop_signals.h"
 #include "host/cli.h"
+#include "host/json.h"
 
 namespace dtrt {
 
@@ -39,7 +40,7 @@ int drivetok_main(int argc, char** argv, const DrivetokHooks* hooks) {
   Drivetok d;
   const Status s = set_up_drivetok(a, hooks, &d);
   if (!s.ok()) {
-    std::fprintf(stderr, "drivetok: %s\n", s.message);
+    std::fprintf(stderr, "drivetok: %s\n", json_printable(s.message, sizeof s.message).c_str());  // names may hold control bytes
     return kExitError;
   }
   LoopCounts counts;

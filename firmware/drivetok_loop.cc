@@ -21,7 +21,7 @@ void mask_str(uint32_t valid, uint32_t n, char* out) {
 void report_failed_camera(const Drivetok& d, const FrameSet& set, long f) {
   for (uint32_t c = 0; c < d.n_cams(); ++c)
     if (set.failed & (1u << c)) {
-      std::fprintf(stderr, "drivetok: set %ld: camera %u %s: %s\n", f, c, d.rig.cams[c].name, set.first_error.message);
+      std::fprintf(stderr, "drivetok: set %ld: camera %u %s: %s\n", f, c, d.label(c), set.first_error.message);
       return;
     }
 }
@@ -105,9 +105,9 @@ void log_set(const Drivetok& d, const FrameSet& set, const SetTimes& t, uint32_t
   for (uint32_t c = 0; c < n && valid != last_valid; ++c) {
     const uint32_t b = 1u << c;
     if ((last_valid & b) && !(valid & b))
-      std::printf("drivetok: set %ld: camera %u %s missed the deadline: invalid for this set\n", f, c, d.rig.cams[c].name);
+      std::printf("drivetok: set %ld: camera %u %s missed the deadline: invalid for this set\n", f, c, d.label(c));
     else if (!(last_valid & b) && (valid & b))
-      std::printf("drivetok: set %ld: camera %u %s is back\n", f, c, d.rig.cams[c].name);
+      std::printf("drivetok: set %ld: camera %u %s is back\n", f, c, d.label(c));
   }
   std::fflush(stdout);
 }

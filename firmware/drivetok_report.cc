@@ -43,7 +43,7 @@ void print_cameras(const Drivetok& d) {
     const CameraStats& st = cam.source()->stats;
     std::printf("drivetok: camera %u %-16s frames %llu used %llu dropped %llu short %llu errors %llu interrupted %llu "
                 "gaps %llu%s\n",
-                c, d.rig.cams[c].name, static_cast<unsigned long long>(st.frames),
+                c, d.label(c), static_cast<unsigned long long>(st.frames),
                 static_cast<unsigned long long>(st.used), static_cast<unsigned long long>(st.dropped),
                 static_cast<unsigned long long>(st.short_frames),
                 static_cast<unsigned long long>(st.errors + cam.preprocess_errors()),

@@ -31,11 +31,15 @@ namespace {
 
 Status load_model_and_rig(const DrivetokArgs& a, Drivetok* d) {
   DTRT_RETURN_IF_ERROR(load_model(a.model, &d->model));
-  DTRT_RETURN_IF_ERROR(load_rig_file(a.rig, &d->rig));
+  std::vector<std::string> warnings;
+  DTRT_RETURN_IF_ERROR(load_rig_file(a.rig, &d->rig, &warnings));
+  for (const std::string& w : warnings) std::fprintf(stderr, "drivetok: warning: rig %s: %s\n", a.rig.c_str(), w.c_str());
+  for (uint32_t c = 0; c < d->rig.n_cams; ++c) d->labels.push_back(printable_name(d->rig.cams[c].name));
   const ModelConfig& cfg = d->cfg();
   if (d->rig.n_cams != cfg.n_cams)
     return make_status(StatusCode::kBadRig, "rig %s has %u cameras, the model expects %u", d->rig.name, d->rig.n_cams,
                        cfg.n_cams);
+  DTRT_RETURN_IF_ERROR(check_rig_sees_bev(cfg, d->rig));
   if (a.cams.size() > d->rig.n_cams)
     return make_status(StatusCode::kInvalidArgument, "%zu --cam options for a rig of %u cameras", a.cams.size(),
                        d->rig.n_cams);
@@ -50,7 +54,7 @@ Status parse_specs(const DrivetokArgs& a, const Rig& rig, CameraSpec* specs) {
   for (uint32_t c = 0; c < rig.n_cams; ++c) {
     const char* text = c < a.cams.size() ? a.cams[c].c_str() : (rig.cams[c].source[0] ? rig.cams[c].source : "synthetic");
     const Status s = parse_camera_spec(text, &specs[c]);
-    if (!s.ok()) return for_camera(s, c, rig.cams[c].name);
+    if (!s.ok()) return for_camera(s, c, printable_name(rig.cams[c].name).c_str());
     if (spec_takes(specs[c], "seed") && !specs[c].have_seed) specs[c].seed = a.seed, specs[c].have_seed = true;
   }
   return Status::Ok();
@@ -63,7 +67,7 @@ void describe_camera(const Drivetok& d, uint32_t c) {
   const ResizeCrop& g = cam.geometry();
   char desc[256];
   cam.source()->describe(desc, sizeof desc);
-  std::printf("drivetok: camera %u %s: %s\n", c, rc.name, desc);
+  std::printf("drivetok: camera %u %s: %s\n", c, d.label(c), desc);
   std::printf("drivetok:   -> resize %ux%u, crop %ux%u at (%u, %u), %s kernel; K at the model input: fx %.2f fy %.2f "
               "cx %.2f cy %.2f\n", g.resized_w, g.resized_h, d.cfg().img_w, d.cfg().img_h, g.crop_x, g.crop_y,
               cam.kernel(), mc.K[0], mc.K[4], mc.K[2], mc.K[5]);
@@ -86,7 +90,7 @@ Status set_up_cameras(const DrivetokArgs& a, const DrivetokHooks* hooks, Driveto
     ctx.model_w = d->cfg().img_w, ctx.model_h = d->cfg().img_h;
     ctx.v4l2 = hooks ? hooks->v4l2 : nullptr;
     const Status s = d->cams[c].set_up(specs[c], ctx, a.preprocess_name.c_str(), &d->model_rig.cams[c]);
-    if (!s.ok()) return for_camera(s, c, d->rig.cams[c].name);
+    if (!s.ok()) return for_camera(s, c, d->label(c));
     describe_camera(*d, c);
   }
   return Status::Ok();
@@ -127,6 +131,10 @@ Status open_sinks(const DrivetokArgs& a, Drivetok* d) {
     if (::stat(a.record.c_str(), &st) != 0 || !S_ISDIR(st.st_mode))
       return make_status(StatusCode::kIoError, "--record %s: not a directory", a.record.c_str());
     for (uint32_t c = 0; c < d->n_cams(); ++c)
+      if (!is_safe_file_name(d->rig.cams[c].name))
+        return make_status(StatusCode::kInvalidArgument, "--record: camera %u's name \"%s\" is not a safe file name "
+                           "(letters, digits, '.', '_', '-', not starting with '.'): rename it in the rig", c, d->label(c));
+    for (uint32_t c = 0; c < d->n_cams(); ++c)
       DTRT_RETURN_IF_ERROR(d->cams[c].record_to((a.record + "/" + d->rig.cams[c].name + ".dtraw").c_str()));
   }
   d->sink_retry.assign(d->sinks.size(), SinkRetry());
@@ -143,7 +151,7 @@ Status start_streaming(const DrivetokArgs& a, Drivetok* d) {
   CameraSource* srcs[kMaxCams];
   for (uint32_t c = 0; c < d->n_cams(); ++c) {
     const Status s = d->cams[c].source()->start();
-    if (!s.ok()) return for_camera(s, c, d->rig.cams[c].name);
+    if (!s.ok()) return for_camera(s, c, d->label(c));
     srcs[c] = d->cams[c].source();
   }
   SyncOptions so;

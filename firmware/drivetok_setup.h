@@ -5,6 +5,7 @@
 //   → the sinks → every source streaming and the frame sync.
 #pragma once
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "firmware/camera_chain.h"
@@ -24,6 +25,7 @@ struct Drivetok {
   Rig rig;        // as the rig file says (each camera's K for its own image size)
   Rig model_rig;  // as the model sees it: K moved to the model input of each stream
   std::vector<CameraChain> cams;
+  std::vector<std::string> labels;  // each camera's name with control bytes escaped, for every log line
   std::unique_ptr<ThreadPool> pool;  // made once; the runtime only calls parallel_for
   HostPipeline pipe;
   double init_s = 0;
@@ -34,6 +36,7 @@ struct Drivetok {
   FrameSync sync;
 
   uint32_t n_cams() const { return rig.n_cams; }
+  const char* label(uint32_t c) const { return labels[c].c_str(); }
   const ModelConfig& cfg() const { return model.file.config; }
   void stop_all();  // every source stopped, every sink closed; idempotent
   ~Drivetok() { stop_all(); }

@@ -7,6 +7,7 @@
 #include <exception>
 
 #include "host/json.h"
+#include "runtime/geometry/view_geometry.h"
 
 namespace dtrt {
 
@@ -142,7 +143,7 @@ class RigParser {
   std::string err_;
 };
 
-bool parse_rig_text(const std::string& text, Rig* out, std::string* err) {
+bool parse_rig_text(const std::string& text, Rig* out, std::string* err, std::vector<std::string>* warnings) {
   try {
     Rig rig;
     std::memset(&rig, 0, sizeof rig);
@@ -152,8 +153,9 @@ bool parse_rig_text(const std::string& text, Rig* out, std::string* err) {
       return false;
     }
     Status st = validate_rig(rig);
+    if (st.ok()) st = check_rig_plausible(rig, warnings);
     if (!st.ok()) {
-      *err = status_text(st);
+      *err = json_printable(status_text(st), 200);  // a message may quote a camera's name
       return false;
     }
     *out = rig;
@@ -166,14 +168,14 @@ bool parse_rig_text(const std::string& text, Rig* out, std::string* err) {
 
 }  // namespace
 
-Status parse_rig_json(const std::string& text, Rig* out) {
+Status parse_rig_json(const std::string& text, Rig* out, std::vector<std::string>* warnings) {
   if (!out) return make_status(StatusCode::kInvalidArgument, "parse_rig_json: null output");
   std::string err;
-  if (!parse_rig_text(text, out, &err)) return make_status(StatusCode::kBadRig, "%s", err.c_str());
+  if (!parse_rig_text(text, out, &err, warnings)) return make_status(StatusCode::kBadRig, "%s", err.c_str());
   return Status::Ok();
 }
 
-Status load_rig_file(const std::string& path, Rig* out) {
+Status load_rig_file(const std::string& path, Rig* out, std::vector<std::string>* warnings) {
   if (!out) return make_status(StatusCode::kInvalidArgument, "load_rig_file: null output");
   try {
     const std::string p = json_printable(path, 96);
@@ -196,13 +198,77 @@ Status load_rig_file(const std::string& path, Rig* out) {
     if (too_big)
       return make_status(StatusCode::kBadRig, "%s: larger than %zu bytes", p.c_str(), kMaxRigFileBytes);
     std::string err;
-    if (!parse_rig_text(text, out, &err))
+    if (!parse_rig_text(text, out, &err, warnings))
       return make_status(StatusCode::kBadRig, "%s: %s", p.c_str(), err.c_str());
     return Status::Ok();
   } catch (const std::exception& e) {
     return make_status(StatusCode::kIoError, "rig file: %s", e.what());
   }
 }
+
+namespace {
+
+// A focal length f on an image side of n pixels gives a field of view of 2·atan(n / 2f).
+bool focal_plausible(double f, uint32_t n) {
+  const double fov_deg = 2.0 * std::atan(static_cast<double>(n) / (2.0 * f)) * 180.0 / M_PI;
+  return fov_deg >= 1.0 && fov_deg <= 170.0;
+}
+
+std::string camera_label(const RigCamera& cam, uint32_t c) {
+  return "camera " + std::to_string(c) + " (" + printable_name(cam.name) + ")";
+}
+
+}  // namespace
+
+Status check_rig_plausible(const Rig& rig, std::vector<std::string>* warnings) {
+  for (uint32_t c = 0; c < rig.n_cams && c < kMaxCams; ++c) {
+    const RigCamera& cam = rig.cams[c];
+    const std::string label = camera_label(cam, c);
+    const double fx = cam.K[0], fy = cam.K[4], cx = cam.K[2], cy = cam.K[5];
+    if (!focal_plausible(fx, cam.width) || !focal_plausible(fy, cam.height))
+      return make_status(StatusCode::kBadRig, "%s: K: fx %g, fy %g on a %ux%u image give a field of view outside 1..170 "
+                         "degrees (is K for another image size?)", label.c_str(), fx, fy, cam.width, cam.height);
+    if (!warnings) continue;
+    if (cx < 0 || cy < 0 || cx > cam.width || cy > cam.height)
+      warnings->push_back(label + ": principal point (" + json_number(cx) + ", " + json_number(cy) + ") lies outside its " +
+                          std::to_string(cam.width) + "x" + std::to_string(cam.height) + " image");
+    const double* q = cam.rotation;
+    const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    if (std::fabs(norm - 1.0) > kRigQuaternionTolerance)
+      warnings->push_back(label + ": rotation quaternion has norm " + json_number(norm) +
+                          ", not 1; it is normalised before use (is it [w, x, y, z]?)");
+  }
+  return Status::Ok();
+}
+
+Status check_rig_sees_bev(const ModelConfig& cfg, const Rig& rig) {
+  std::vector<uint8_t> cells(static_cast<size_t>(rig.n_cams) * cfg.bev_h * cfg.bev_w);
+  compute_cell_visibility(cfg, rig, cells.data());
+  const size_t n = static_cast<size_t>(cfg.bev_h) * cfg.bev_w;
+  for (uint32_t c = 0; c < rig.n_cams; ++c) {
+    bool any = false;
+    for (size_t i = 0; i < n && !any; ++i) any = cells[c * n + i] != 0;
+    if (!any)
+      return make_status(StatusCode::kBadRig, "%s sees no BEV cell of the model's range (x %g..%g m, y %g..%g m): check its "
+                         "rotation and translation", camera_label(rig.cams[c], c).c_str(), cfg.pc_range[0],
+                         cfg.pc_range[3], cfg.pc_range[1], cfg.pc_range[4]);
+  }
+  return Status::Ok();
+}
+
+bool is_safe_file_name(const char* name) {
+  const size_t n = std::strlen(name);
+  if (n == 0 || n > 31 || name[0] == '.') return false;
+  for (size_t i = 0; i < n; ++i) {
+    const char ch = name[i];
+    const bool ok = (ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '.' ||
+                    ch == '_' || ch == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+std::string printable_name(const char* name) { return json_printable(name, 64); }
 
 namespace {
 std::string numbers(const double* v, int n) {

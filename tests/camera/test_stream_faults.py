@@ -13,6 +13,10 @@ reaction, never a signal.
 - non-finite scene tokens (a model whose weights overflow) are a per-frame fault: the
   token file says frame_ok = 0 (version 2), the log counts them, and a run where every
   set was faulty exits 1;
+- rig plausibility: a camera that sees no BEV cell and an implausible focal length are
+  errors, a principal point outside the image a warning; control bytes in a camera name
+  never reach the log raw; a name that is not a safe file name is refused for --record;
+- numbers in camera specs are read whole and range-checked (size=4294967300x2 is an error);
 
   tests/camera/test_stream_faults.py [BUILD_DIR]"""
 import glob, os, re, shutil, struct, subprocess, sys, tempfile, time
@@ -159,6 +163,48 @@ def check_nonfinite_tokens(work, base, w):
           f"exit {rc}, version {version}, frame_ok {frame_ok}: {last_line(out)}")
 
 
+def check_rigs(work, m):
+    import json
+    base = json.load(open(RIG))
+
+    def with_camera(i, **fields):
+        r = json.loads(json.dumps(base))
+        r["cameras"][i].update(fields)
+        path = f"{work}/rig_{len(os.listdir(work))}.json"
+        json.dump(r, open(path, "w"))
+        return path
+
+    one = [DT, "--model", m, "--frames", "1", "--log-every", "1", "--out", f"{work}/r.dtt"]
+    rc, out = run(one + ["--rig", with_camera(3, rotation=[1, 0, 0, 0])])
+    check("rig: a camera that sees no BEV cell: clear error, exit 1",
+          rc == 1 and "camera 3 (CAM_BACK) sees no BEV cell" in out, f"exit {rc}: {last_line(out)}")
+    k = json.loads(json.dumps(base["cameras"][1]["K"])); k[0][0] = 0.5
+    rc, out = run(one + ["--rig", with_camera(1, K=k)])
+    check("rig: an implausible focal length: clear error, exit 1",
+          rc == 1 and "camera 1 (CAM_FRONT_RIGHT)" in out and "field of view" in out, f"exit {rc}: {last_line(out)}")
+    k = json.loads(json.dumps(base["cameras"][2]["K"])); k[0][2] = -50.0
+    rc, out = run(one + ["--rig", with_camera(2, K=k)])
+    check("rig: a principal point outside the image: a warning, the run goes on",
+          rc == 0 and "warning" in out and "principal point" in out, f"exit {rc}")
+    evil = with_camera(0, name="CAM\u001b[2J/../x")
+    rc, out = run(one + ["--rig", evil])
+    check("rig: control bytes in a camera name are escaped in the log", rc == 0 and "\x1b" not in out and
+          "CAM\\x1b[2J/../x" in out, f"exit {rc}")
+    rec = f"{work}/rec_evil"; os.mkdir(rec)
+    rc, out = run(one + ["--rig", evil, "--record", rec])
+    check("rig: a camera name that is not a safe file name is refused for --record, nothing written",
+          rc == 1 and "not a safe file name" in out and not os.listdir(rec) and "\x1b" not in out,
+          f"exit {rc}: {last_line(out)}")
+
+
+def check_spec_numbers(work, base):
+    for spec in ["synthetic,size=4294967300x2", "synthetic,fps=1e3", "synthetic,seed=-1"]:
+        rc, out = run(base + ["--cam", spec, "--out", f"{work}/n.dtt"])
+        check(f"camera spec {spec!r}: clear error quoting it, exit 1, nothing opened",
+              rc == 1 and spec in out and "drivetok: camera 0" not in out.replace("drivetok: camera 0 (", ""),
+              f"exit {rc}: {last_line(out)}")
+
+
 ORDER = ["CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"]
 
 
@@ -178,6 +224,8 @@ def main():
         check_closed_stdout(work, base)
         check_sinks_independent(work, base)
         check_nonfinite_tokens(work, base, w)
+        check_rigs(work, m)
+        check_spec_numbers(work, base)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("stream-faults")
