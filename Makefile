@@ -105,7 +105,7 @@ PROGRAMS  := $(foreach m,$(MAINS),$(call bin_name,$(m)))
 TESTPROGS := $(foreach m,$(TESTMAINS),$(call bin_name,$(m)))
 UNIT_BIN  := $(BUILD)/test/dt-unit-tests
 
-.PHONY: all test demo deps clean bench cross test-aarch64 fuzz fuzz-targets soak firmware-embedded size-report install FORCE \
+.PHONY: all test demo deps clean bench cross test-aarch64 fuzz fuzz-long fuzz-targets soak firmware-embedded size-report install FORCE \
         test-golden-large train train-nomask accuracy
 all: $(LIBS) $(PROGRAMS) $(TESTPROGS) $(UNIT_BIN)
 ifeq ($(SAN),)
@@ -194,7 +194,8 @@ LIBCAMERA_LIBS := $(shell pkg-config --libs libcamera 2>/dev/null)
 endif
 ifneq ($(LIBCAMERA_LIBS),)
 $(BUILD)/obj/firmware/libcamera_source.o: CXXFLAGS += -DDT_HAVE_LIBCAMERA $(patsubst -I%,-isystem %,$(shell pkg-config --cflags libcamera))
-$(BUILD)/bin/drivetok $(BUILD)/test/dt-test-loop-alloc $(UNIT_BIN): LDLIBS += $(LIBCAMERA_LIBS)
+$(BUILD)/bin/drivetok $(BUILD)/test/dt-test-loop-alloc $(BUILD)/test/dt-soak $(BUILD)/test/fuzz-camera_spec $(UNIT_BIN): \
+  LDLIBS += $(LIBCAMERA_LIBS)
 endif
 
 # libpng (Debian's libpng-dev) for host/png.cc on host builds where pkg-config finds it;
@@ -378,12 +379,22 @@ soak: deps
 	@$(BUILD)/test/dt-soak $(BUILD)/soak.dtm firmware/rigs/nuscenes6.json $(SOAK_FRAMES)
 
 # libFuzzer targets (tests/fuzz/*_fuzz.cc), built with clang, ASan and UBSan into build/fuzz.
-FUZZ_SECONDS ?= 60
+# FUZZ_SECONDS is the total budget, split evenly across the targets (tests/fuzz/run.sh).
+# fuzz-long: every target until FUZZ_LONG_RUNS executions or FUZZ_LONG_SECONDS, whichever
+# comes first; the figures per target go to build/fuzz/summary.json.
+FUZZ_SECONDS ?= 240
 FUZZ_RUNS ?=
+FUZZ_LONG_RUNS ?= 10000000
+FUZZ_LONG_SECONDS ?= 3600
 fuzz: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CXX=clang++ BUILD=build/fuzz SAN=address,undefined,fuzzer-no-link fuzz-targets
 	@FUZZ_RUNS=$(FUZZ_RUNS) tests/fuzz/run.sh build/fuzz $(FUZZ_SECONDS) $(BUILD)
+
+fuzz-long: deps
+	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory CXX=clang++ BUILD=build/fuzz SAN=address,undefined,fuzzer-no-link fuzz-targets
+	@FUZZ_PER_TARGET=1 FUZZ_RUNS=$(FUZZ_LONG_RUNS) tests/fuzz/run.sh build/fuzz $(FUZZ_LONG_SECONDS) $(BUILD)
 
 fuzz-targets: $(patsubst tests/fuzz/%_fuzz.cc,$(BUILD)/test/fuzz-%,$(wildcard tests/fuzz/*_fuzz.cc))
 

@@ -1,13 +1,20 @@
 // Writes the seed corpora of the fuzz targets from valid files: a micro model file (a
 // custom config small enough that the fuzzer runs fast), the tiny-preset safetensors
-// header, the nuscenes6 rig, a scene-token file.
+// header, the nuscenes6 rig, a scene-token file; a two-frame NV12 recording, a shm ring
+// segment holding two frame sets, and camera specs of every kind.
 //   dt-fuzz-seeds OUT_DIR
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
 #include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <string>
 #include <vector>
 
+#include "firmware/dtraw.h"
+#include "firmware/token_sink.h"
 #include "host/token_file.h"
 #include "host/model_writer.h"
 #include "host/safetensors.h"
@@ -17,6 +24,49 @@ using namespace dtrt;
 
 static void save(const std::string& path, const std::vector<uint8_t>& b) {
   std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+}
+
+// A 16x8 NV12 recording of two frames (record headers, then bytes counting up).
+static std::vector<uint8_t> dtraw_seed() {
+  ImageLayout l;
+  l.format = PixelFormat::kNV12;
+  l.width = 16, l.height = 8, l.stride[0] = l.stride[1] = 16;
+  DtrawHeader h;
+  if (!make_dtraw_header(l, &h).ok()) return {};
+  std::vector<uint8_t> b(64 + 2 * static_cast<size_t>(h.record_bytes));
+  std::memcpy(b.data(), &h, 64);
+  for (size_t i = 64; i < b.size(); ++i) b[i] = static_cast<uint8_t>(i);
+  return b;
+}
+
+// The bytes of a real ring segment of two slots, one channel, after two frame sets.
+static std::vector<uint8_t> ring_seed() {
+  const std::string name = "/dt-fuzz-seed-" + std::to_string(getpid());
+  ShmRingSink sink;
+  TokenFileHeader h;
+  h.channels = 1;
+  std::vector<float> tokens(32 * 32, 0.25f);
+  if (!sink.open(name.c_str(), 2, tokens.size() * 4).ok()) return {};
+  for (uint64_t k = 0; k < 2; ++k) {
+    h.frame_id = k;
+    (void)sink.publish(h, tokens.data());
+  }
+  std::vector<uint8_t> bytes;
+  const int fd = shm_open(name.c_str(), O_RDONLY, 0);
+  if (fd >= 0) {
+    const off_t n = lseek(fd, 0, SEEK_END);
+    bytes.resize(static_cast<size_t>(n));
+    if (pread(fd, bytes.data(), bytes.size(), 0) != n) bytes.clear();
+    close(fd);
+  }
+  return bytes;
+}
+
+static void save_specs(const std::string& dir) {
+  const char* specs[] = {"v4l2:/dev/video2,fmt=NV12,size=1600x900,fps=30,buffers=6", "synthetic,stall_after=3,seed=9",
+                         "replay:/data/run1/CAM_FRONT.dtraw,loop=1,fps=12", "libcamera:0,fmt=YUYV,size=640x360"};
+  for (size_t i = 0; i < sizeof specs / sizeof *specs; ++i)
+    save(dir + "/spec" + std::to_string(i), std::vector<uint8_t>(specs[i], specs[i] + std::strlen(specs[i])));
 }
 
 int main(int argc, char** argv) {
@@ -53,5 +103,8 @@ int main(int argc, char** argv) {
   encode_token_header(h, tok.data());
   std::memcpy(tok.data() + 64, tokens.data(), tokens.size() * 4);
   save(out + "/token_file/small.dtt", tok);
+  save(out + "/dtraw/nv12.dtraw", dtraw_seed());
+  save(out + "/shm_ring/ring.bin", ring_seed());
+  save_specs(out + "/camera_spec");
   return 0;
 }

@@ -1,25 +1,46 @@
 #!/usr/bin/env bash
-# Runs every libFuzzer target for FUZZ_SECONDS each (default 60) from seed corpora made of
-# valid files, and prints the executions each reached. Fails on any crash, leak or hang.
+# Runs every libFuzzer target (build/fuzz/test/fuzz-*, from tests/fuzz/*_fuzz.cc) from seed
+# corpora made of valid files, and fails on any crash, leak or hang.
 #   tests/fuzz/run.sh FUZZ_BUILD_DIR [SECONDS] [HOST_BUILD_DIR]
-# With FUZZ_RUNS=N in the environment each target stops after N executions instead
-# (SECONDS then only bounds it).
+# SECONDS (default 240) is the TOTAL budget: it is split evenly across the targets found
+# (at least 1 s each), so adding a target does not lengthen CI (`make fuzz FUZZ_SECONDS=N`).
+# Environment:
+#   FUZZ_RUNS=N             each target also stops after N executions
+#   FUZZ_PER_TARGET=1       SECONDS is per target instead (make fuzz-long: FUZZ_LONG_SECONDS)
+#   FUZZ_SUMMARY=FILE       where the per-target figures go as JSON (default FUZZ_BUILD_DIR/summary.json):
+#                           executions, seconds, cov and ft (libFuzzer's final coverage and
+#                           feature counts), crashes (artifacts written), exit status
 set -u
-fb=${1:-build/fuzz}; secs=${2:-60}; hb=${3:-build}
-corpus="$fb/corpus"
-mkdir -p "$corpus"/{model_file,safetensors,rig,token_file} "$fb/artifacts"
+fb=${1:-build/fuzz}; secs=${2:-240}; hb=${3:-build}
+corpus="$fb/corpus"; summary=${FUZZ_SUMMARY:-$fb/summary.json}
+targets=()
+for t in tests/fuzz/*_fuzz.cc; do t=$(basename "$t" _fuzz.cc); targets+=("$t"); mkdir -p "$corpus/$t"; done
+mkdir -p "$fb/artifacts"
 "$hb/test/dt-fuzz-seeds" "$corpus" || { echo "fuzz: cannot make seeds"; exit 1; }
 cp firmware/rigs/*.json "$corpus/rig/"
-failed=0; passed=0
-for t in model_file safetensors rig token_file; do
+n=${#targets[@]}
+if [ "${FUZZ_PER_TARGET:-}" = 1 ]; then per=$secs; else per=$((secs / n)); [ $per -lt 1 ] && per=1; fi
+echo "fuzz: $n targets, ${per} s each (${FUZZ_PER_TARGET:+per target}${FUZZ_PER_TARGET:-total $secs s split evenly})${FUZZ_RUNS:+, at most $FUZZ_RUNS executions each}"
+failed=0; passed=0; rows=()
+for t in "${targets[@]}"; do
   log="$fb/$t.log"
   runs=(); [ -n "${FUZZ_RUNS:-}" ] && runs=(-runs="$FUZZ_RUNS")
-  "$fb/test/fuzz-$t" "$corpus/$t" "${runs[@]}" -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 \
+  rm -f "$fb/artifacts/$t-"*
+  t0=$(date +%s%N)
+  "$fb/test/fuzz-$t" "$corpus/$t" "${runs[@]}" -max_total_time="$per" -timeout=10 -rss_limit_mb=2048 \
     -max_len=262144 -print_final_stats=1 -artifact_prefix="$fb/artifacts/$t-" > "$log" 2>&1
   rc=$?
+  ms=$(( ($(date +%s%N) - t0) / 1000000 )); took=$(printf '%d.%01d' $((ms / 1000)) $((ms % 1000 / 100)))
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$')
-  if [ $rc -eq 0 ]; then passed=$((passed + 1)); echo "PASS  fuzz-$t: ${execs:-?} executions (limit ${FUZZ_RUNS:-none} runs, ${secs} s), no crash, leak or hang"
+  cov=$(grep -o 'cov: [0-9]*' "$log" | tail -n 1 | grep -o '[0-9]*$')
+  ft=$(grep -o 'ft: [0-9]*' "$log" | tail -n 1 | grep -o '[0-9]*$')
+  crashes=$(ls "$fb/artifacts/$t-"* 2>/dev/null | wc -l)
+  rows+=("{\"target\": \"$t\", \"executions\": ${execs:-0}, \"seconds\": $took, \"cov\": ${cov:-0}, \"ft\": ${ft:-0}, \"crashes\": $crashes, \"exit\": $rc}")
+  if [ $rc -eq 0 ]; then passed=$((passed + 1)); echo "PASS  fuzz-$t: ${execs:-?} executions in $took s, cov ${cov:-?} ft ${ft:-?}, no crash, leak or hang"
   else failed=$((failed + 1)); echo "FAIL  fuzz-$t (exit $rc)"; grep -E 'ERROR|SUMMARY|Test unit written' "$log" | head -5; fi
 done
-echo "fuzz: $passed passed, $failed failed"
+{ echo "{\"per_target_seconds\": $per, \"runs_limit\": ${FUZZ_RUNS:-null}, \"targets\": ["
+  for i in "${!rows[@]}"; do echo "  ${rows[$i]}$([ $((i + 1)) -lt ${#rows[@]} ] && echo ,)"; done
+  echo "]}"; } > "$summary"
+echo "fuzz: $passed passed, $failed failed (figures in $summary)"
 [ $failed -eq 0 ]
