@@ -370,13 +370,17 @@ size-report: $(LIB_RT) $(BUILD)/bin/drivetok
 	@for b in $(BUILD)/bin/drivetok $(wildcard $(BUILD)/bin/drivetok-embedded); do \
 	  $(CROSS)size $$b | tail -n 1 | awk -v n=$$(basename $$b) '{printf "  %-36s text %9s  data %7s  bss %7s\n", n, $$1, $$2, $$3}'; done
 
-# The long soak: 10,000 tiny-preset frames (tests/soak); `make test` runs 100 of them.
+# The long soak (tests/soak/drivetok_soak.h): SOAK_FRAMES frame sets of the tiny int8 model
+# through drivetok with six synthetic cameras and faults injected on a schedule, every set
+# checked against a fault-free rerun; the drivetok log goes to build/soak.log. `make test`
+# runs 1,000 sets of it, and 100 frames of the Pipeline-only soak (dt-soak without --drivetok).
 SOAK_FRAMES ?= 10000
 soak: deps
 	@$(MAKE) --no-print-directory all
 	@$(BUILD)/bin/dt-init --preset tiny --seed 11 -o $(BUILD)/soak.safetensors
-	@$(BUILD)/bin/dt-quant --precision fp32 $(BUILD)/soak.safetensors -o $(BUILD)/soak.dtm > /dev/null
-	@$(BUILD)/test/dt-soak $(BUILD)/soak.dtm firmware/rigs/nuscenes6.json $(SOAK_FRAMES)
+	@$(BUILD)/bin/dt-quant --precision int8 --calib 2 $(BUILD)/soak.safetensors -o $(BUILD)/soak.dtm > /dev/null
+	@$(BUILD)/test/dt-soak --drivetok $(BUILD)/soak.dtm firmware/rigs/nuscenes6.json $(SOAK_FRAMES) > $(BUILD)/soak.log 2>&1; \
+	  rc=$$?; grep '^soak' $(BUILD)/soak.log; exit $$rc
 
 # libFuzzer targets (tests/fuzz/*_fuzz.cc), built with clang, ASan and UBSan into build/fuzz.
 # FUZZ_SECONDS is the total budget, split evenly across the targets (tests/fuzz/run.sh).

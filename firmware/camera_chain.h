@@ -36,6 +36,9 @@ class CameraChain {
   bool take(const CameraFrame& frame, float* dst, Status* record_error);
 
   CameraSource* source() const { return src_.get(); }
+  // For DrivetokHooks::wrap_source (fault injection in tests): the wrapper must keep the
+  // layout the plans were made for.
+  std::unique_ptr<CameraSource>* source_slot() { return &src_; }
   const ResizeCrop& geometry() const { return geom_; }
   const char* kernel() const;  // the name of the kernel set whose preprocessing runs
   bool recording() const { return recorder_.is_open(); }

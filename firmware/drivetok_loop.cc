@@ -129,6 +129,7 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
   if (hooks && hooks->started) hooks->started(hooks->ctx);
   while ((a.frames == 0 || c->sets < a.frames) && !*stop) {
     const long f = c->sets++;
+    if (hooks && hooks->set_starting) hooks->set_starting(hooks->ctx, f);
     d->sync.collect(&set, stop);
     if (set.stopped) {
       d->sync.release(&set);

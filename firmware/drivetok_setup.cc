@@ -91,6 +91,7 @@ Status set_up_cameras(const DrivetokArgs& a, const DrivetokHooks* hooks, Driveto
     ctx.v4l2 = hooks ? hooks->v4l2 : nullptr;
     const Status s = d->cams[c].set_up(specs[c], ctx, a.preprocess_name.c_str(), &d->model_rig.cams[c]);
     if (!s.ok()) return for_camera(s, c, d->label(c));
+    if (hooks && hooks->wrap_source) hooks->wrap_source(hooks->ctx, c, d->cams[c].source_slot());
     describe_camera(*d, c);
   }
   return Status::Ok();
@@ -113,7 +114,7 @@ Status set_up_pipeline(const DrivetokArgs& a, Drivetok* d) {
   return Status::Ok();
 }
 
-Status open_sinks(const DrivetokArgs& a, Drivetok* d) {
+Status open_sinks(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok* d) {
   if (!a.out_file.empty() || !a.out_dir.empty()) {
     auto fs = std::make_unique<FileSink>();
     DTRT_RETURN_IF_ERROR(fs->open(a.out_file.c_str(), a.out_dir.c_str()));
@@ -137,6 +138,8 @@ Status open_sinks(const DrivetokArgs& a, Drivetok* d) {
     for (uint32_t c = 0; c < d->n_cams(); ++c)
       DTRT_RETURN_IF_ERROR(d->cams[c].record_to((a.record + "/" + d->rig.cams[c].name + ".dtraw").c_str()));
   }
+  if (hooks && hooks->wrap_sink)
+    for (auto& sk : d->sinks) hooks->wrap_sink(hooks->ctx, &sk);
   d->sink_retry.assign(d->sinks.size(), SinkRetry());
   for (auto& sk : d->sinks) {
     char desc[256];
@@ -170,7 +173,7 @@ Status set_up_drivetok(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivet
   DTRT_RETURN_IF_ERROR(load_model_and_rig(a, d));
   DTRT_RETURN_IF_ERROR(set_up_cameras(a, hooks, d));
   DTRT_RETURN_IF_ERROR(set_up_pipeline(a, d));
-  DTRT_RETURN_IF_ERROR(open_sinks(a, d));
+  DTRT_RETURN_IF_ERROR(open_sinks(a, hooks, d));
   return start_streaming(a, d);
 }
 

@@ -93,6 +93,8 @@ check "task metrics: C++ equals numpy"  "$py" tests/metrics/test_task_metrics.py
 check "task metrics end to end: C++ equals PyTorch" "$py" tests/metrics/test_task_eval.py "$build"
 check "training: 10 steps lower the loss" "$py" tests/train/test_train_steps.py "$build"
 no_san "soak: 100 frames, RSS, heap, bits" "$build/test/dt-soak" "$work/tiny.dtm" firmware/rigs/nuscenes6.json 100
+no_san "soak through drivetok: 1000 sets, faults" sh -c '"$0" --drivetok "$1" firmware/rigs/nuscenes6.json 1000 > "$2" 2>&1;
+  rc=$?; grep "^soak" "$2"; exit $rc' "$build/test/dt-soak" "$work/tiny_i8.dtm" "$work/soak.log"
 check "preprocessing vs OpenCV (1/255)"  "$py" tests/camera/test_preprocess_opencv.py "$build"
 check "drivetok cameras: faults, sinks" "$py" tests/camera/test_drivetok.py "$build"
 check "hostile streams: recordings, ring, sinks" "$py" tests/camera/test_stream_faults.py "$build"

@@ -4,6 +4,9 @@
 //  - outputs stay bit-identical for identical inputs (two input sets, alternating);
 //  - the arena guard canaries hold (run() checks them every frame).
 //   dt-soak MODEL.dtm RIG.json FRAMES
+// With --drivetok, the same through the whole drivetok program with faults injected on a
+// schedule and every set checked against a fault-free rerun (tests/soak/drivetok_soak.h):
+//   dt-soak --drivetok MODEL.dtm RIG.json FRAMES
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -18,6 +21,7 @@
 #include "host/host_runtime.h"
 
 #include "tests/lib/heap_hooks.h"
+#include "tests/soak/drivetok_soak.h"
 
 using namespace dtrt;
 
@@ -41,11 +45,90 @@ uint64_t hash_tokens(const TensorView& t) {
   return fnv1a64(static_cast<const uint8_t*>(t.data), t.nbytes());
 }
 
+void wrap_source(void* ctx, uint32_t cam, std::unique_ptr<CameraSource>* src) {
+  *src = std::make_unique<soak::FaultySource>(std::move(*src), cam, &static_cast<soak::Soak*>(ctx)->set);
+}
+
+void wrap_sink(void* ctx, std::unique_ptr<TokenSink>* sink) {
+  soak::Soak* s = static_cast<soak::Soak*>(ctx);
+  char desc[160];
+  (*sink)->describe(desc, sizeof desc);
+  if (std::strncmp(desc, "file", 4) == 0) {
+    *sink = std::make_unique<soak::FlakySink>(std::move(*sink), &s->counts);
+    s->wrapped_file = true;
+  } else {
+    *sink = std::make_unique<soak::CheckingSink>(std::move(*sink), &s->ref, s->frames, &s->counts);
+    s->wrapped_ring = true;
+  }
+}
+
+// Frame sets f < n with f mod 20 == offset.
+long scheduled(long n, long offset) { return n > offset ? (n - offset + soak::kBlock - 1) / soak::kBlock : 0; }
+
+int report_drivetok_soak(const soak::Soak& s, int rc, double secs) {
+  const long n = s.frames, empty = scheduled(n, 15), sink_failures = scheduled(n, 18);
+  const soak::SinkCounts& r = s.counts;
+  const soak::SinkCounts& f = s.counts;
+  std::printf("soak: drivetok, %ld frame sets in %.1f s (%.1f ms/set), exit %d\n", s.sets, secs, 1e3 * secs / n, rc);
+  std::printf("soak: faults injected: %ld camera stalls, %ld short, %ld corrupt, %ld stale, %ld all-stalled sets, %ld sink "
+              "failures\n", scheduled(n, 3), scheduled(n, 6), scheduled(n, 9), scheduled(n, 12), empty, sink_failures);
+  std::printf("soak: published %ld sets (want %ld), masks not as scheduled %ld, token sets differing from the fault-free "
+              "rerun %ld\n", r.published, n - empty, r.mask_mismatches, r.token_mismatches);
+  std::printf("soak: file sink: %ld attempts, %ld failed (want %ld), %ld retries later than the next set\n", f.calls,
+              f.injected, sink_failures, f.late_retries);
+  std::printf("soak: RSS after warm-up %ld KiB, at the end %ld KiB (growth %ld KiB); heap calls after start-up %ld\n",
+              r.rss_start, r.rss_end, r.rss_end - r.rss_start, s.heap_calls);
+  const bool ok = rc == 0 && s.sets == n && r.published == n - empty && r.mask_mismatches == 0 && r.token_mismatches == 0 &&
+                  f.injected == sink_failures && f.calls == n - empty && f.late_retries == 0 && s.heap_calls == 0 &&
+                  r.rss_start > 0 && r.rss_end - r.rss_start <= 64;
+  std::printf("soak: %s\n", ok ? "PASS" : "FAIL");
+  return ok ? 0 : 1;
+}
+
+void on_started(void*) { heap_counting(true); }
+void on_set(void* ctx, long set) { static_cast<soak::Soak*>(ctx)->set = set; }
+void on_finished(void* ctx, long sets) {
+  static_cast<soak::Soak*>(ctx)->heap_calls = heap_counting(false);
+  static_cast<soak::Soak*>(ctx)->sets = sets;
+}
+
+int run_drivetok_soak(const char* model, const char* rig, const char* frames_text) {
+  static soak::Soak s;  // outlives drivetok's sinks and sources, which point into it
+  s.model_path = model, s.rig_path = rig;
+  Status st = parse_number("FRAMES", frames_text, 20L, 1L << 40, &s.frames);
+  for (int c = 0; c < 6; ++c) s.specs.push_back("synthetic,seed=7");
+  if (st.ok()) st = soak::set_up_reference(&s);
+  if (!st.ok()) {
+    std::fprintf(stderr, "soak: %s\n", st.message);
+    return 1;
+  }
+  const std::string shm = "/dt-soak-" + std::to_string(getpid()), out = "/tmp/dt-soak-" + std::to_string(getpid()) + ".dtt";
+  std::vector<std::string> args = {"drivetok", "--model", model, "--rig", rig, "--frames", frames_text, "--log-every", "0",
+                                   "--deadline-ms", "50", "--out", out, "--shm", shm};
+  for (const std::string& spec : s.specs) args.insert(args.end(), {"--cam", spec});
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(&a[0]);
+  DrivetokHooks hooks;
+  hooks.ctx = &s;
+  hooks.started = on_started, hooks.finished = on_finished;
+  hooks.wrap_source = wrap_source, hooks.wrap_sink = wrap_sink, hooks.set_starting = on_set;
+  const double t0 = now_seconds();
+  const int rc = drivetok_main(static_cast<int>(argv.size()), argv.data(), &hooks);
+  const double secs = now_seconds() - t0;
+  unlink(out.c_str());
+  if (!s.wrapped_ring || !s.wrapped_file) {
+    std::fprintf(stderr, "soak: drivetok exited %d before its sinks were open\n", rc);
+    return 1;
+  }
+  return report_drivetok_soak(s, rc, secs);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc == 5 && std::strcmp(argv[1], "--drivetok") == 0) return run_drivetok_soak(argv[2], argv[3], argv[4]);
   if (argc != 4) {
-    std::fprintf(stderr, "usage: dt-soak MODEL.dtm RIG.json FRAMES\n");
+    std::fprintf(stderr, "usage: dt-soak [--drivetok] MODEL.dtm RIG.json FRAMES\n");
     return 2;
   }
   long frames = 0;
