@@ -108,7 +108,10 @@ Status ShmRingSink::create_locked_segment(int* out_fd) {
     int fd = shm_open(name_, O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
     if (fd < 0 && errno != EEXIST) return make_status(StatusCode::kIoError, "--shm %s: shm_open: %s", name_, std::strerror(errno));
     const bool existed = fd < 0;
-    if (existed && (fd = shm_open(name_, O_RDWR | O_CLOEXEC, 0)) < 0) continue;  // gone meanwhile: try again
+    if (existed && (fd = shm_open(name_, O_RDWR | O_CLOEXEC, 0)) < 0) {
+      if (errno == ENOENT) continue;  // gone meanwhile: try again
+      return make_status(StatusCode::kIoError, "--shm %s: an existing segment cannot be opened: %s", name_, std::strerror(errno));
+    }
     if (flock(fd, LOCK_EX | LOCK_NB) != 0) {
       const int e = errno;
       const uint32_t pid = ring_writer_pid(fd);
