@@ -20,7 +20,8 @@ mkdir -p "$fb/artifacts"
 cp firmware/rigs/*.json "$corpus/rig/"
 n=${#targets[@]}
 if [ "${FUZZ_PER_TARGET:-}" = 1 ]; then per=$secs; else per=$((secs / n)); [ $per -lt 1 ] && per=1; fi
-echo "fuzz: $n targets, ${per} s each (${FUZZ_PER_TARGET:+per target}${FUZZ_PER_TARGET:-total $secs s split evenly})${FUZZ_RUNS:+, at most $FUZZ_RUNS executions each}"
+how="total $secs s split evenly"; [ "${FUZZ_PER_TARGET:-}" = 1 ] && how="per target"
+echo "fuzz: $n targets, ${per} s each ($how)${FUZZ_RUNS:+, at most $FUZZ_RUNS executions each}"
 failed=0; passed=0; rows=()
 for t in "${targets[@]}"; do
   log="$fb/$t.log"
