@@ -105,7 +105,7 @@ PROGRAMS  := $(foreach m,$(MAINS),$(call bin_name,$(m)))
 TESTPROGS := $(foreach m,$(TESTMAINS),$(call bin_name,$(m)))
 UNIT_BIN  := $(BUILD)/test/dt-unit-tests
 
-.PHONY: all test demo deps clean bench cross test-aarch64 fuzz fuzz-targets soak firmware-embedded size-report install FORCE \
+.PHONY: all test demo deps clean bench cross test-aarch64 fuzz fuzz-long fuzz-targets soak firmware-embedded size-report install FORCE \
         test-golden-large train train-nomask accuracy
 all: $(LIBS) $(PROGRAMS) $(TESTPROGS) $(UNIT_BIN)
 ifeq ($(SAN),)
@@ -194,7 +194,8 @@ LIBCAMERA_LIBS := $(shell pkg-config --libs libcamera 2>/dev/null)
 endif
 ifneq ($(LIBCAMERA_LIBS),)
 $(BUILD)/obj/firmware/libcamera_source.o: CXXFLAGS += -DDT_HAVE_LIBCAMERA $(patsubst -I%,-isystem %,$(shell pkg-config --cflags libcamera))
-$(BUILD)/bin/drivetok $(BUILD)/test/dt-test-loop-alloc $(UNIT_BIN): LDLIBS += $(LIBCAMERA_LIBS)
+$(BUILD)/bin/drivetok $(BUILD)/test/dt-test-loop-alloc $(BUILD)/test/dt-soak $(BUILD)/test/fuzz-camera_spec $(UNIT_BIN): \
+  LDLIBS += $(LIBCAMERA_LIBS)
 endif
 
 # libpng (Debian's libpng-dev) for host/png.cc on host builds where pkg-config finds it;
@@ -373,21 +374,35 @@ size-report: $(LIB_RT) $(BUILD)/bin/drivetok
 	@for b in $(BUILD)/bin/drivetok $(wildcard $(BUILD)/bin/drivetok-embedded); do \
 	  $(CROSS)size $$b | tail -n 1 | awk -v n=$$(basename $$b) '{printf "  %-36s text %9s  data %7s  bss %7s\n", n, $$1, $$2, $$3}'; done
 
-# The long soak: 10,000 tiny-preset frames (tests/soak); `make test` runs 100 of them.
+# The long soak (tests/soak/drivetok_soak.h): SOAK_FRAMES frame sets of the tiny int8 model
+# through drivetok with six synthetic cameras and faults injected on a schedule, every set
+# checked against a fault-free rerun; the drivetok log goes to build/soak.log. `make test`
+# runs 1,000 sets of it, and 100 frames of the Pipeline-only soak (dt-soak without --drivetok).
 SOAK_FRAMES ?= 10000
 soak: deps
 	@$(MAKE) --no-print-directory all
 	@$(BUILD)/bin/dt-init --preset tiny --seed 11 -o $(BUILD)/soak.safetensors
-	@$(BUILD)/bin/dt-quant --precision fp32 $(BUILD)/soak.safetensors -o $(BUILD)/soak.dtm > /dev/null
-	@$(BUILD)/test/dt-soak $(BUILD)/soak.dtm firmware/rigs/nuscenes6.json $(SOAK_FRAMES)
+	@$(BUILD)/bin/dt-quant --precision int8 --calib 2 $(BUILD)/soak.safetensors -o $(BUILD)/soak.dtm > /dev/null
+	@$(BUILD)/test/dt-soak --drivetok $(BUILD)/soak.dtm firmware/rigs/nuscenes6.json $(SOAK_FRAMES) > $(BUILD)/soak.log 2>&1; \
+	  rc=$$?; grep '^soak' $(BUILD)/soak.log; exit $$rc
 
 # libFuzzer targets (tests/fuzz/*_fuzz.cc), built with clang, ASan and UBSan into build/fuzz.
-FUZZ_SECONDS ?= 60
+# FUZZ_SECONDS is the total budget, split evenly across the targets (tests/fuzz/run.sh).
+# fuzz-long: every target until FUZZ_LONG_RUNS executions or FUZZ_LONG_SECONDS, whichever
+# comes first; the figures per target go to build/fuzz/summary.json.
+FUZZ_SECONDS ?= 240
 FUZZ_RUNS ?=
+FUZZ_LONG_RUNS ?= 10000000
+FUZZ_LONG_SECONDS ?= 3600
 fuzz: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CXX=clang++ BUILD=build/fuzz SAN=address,undefined,fuzzer-no-link fuzz-targets
 	@FUZZ_RUNS=$(FUZZ_RUNS) tests/fuzz/run.sh build/fuzz $(FUZZ_SECONDS) $(BUILD)
+
+fuzz-long: deps
+	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory CXX=clang++ BUILD=build/fuzz SAN=address,undefined,fuzzer-no-link fuzz-targets
+	@FUZZ_PER_TARGET=1 FUZZ_RUNS=$(FUZZ_LONG_RUNS) tests/fuzz/run.sh build/fuzz $(FUZZ_LONG_SECONDS) $(BUILD)
 
 fuzz-targets: $(patsubst tests/fuzz/%_fuzz.cc,$(BUILD)/test/fuzz-%,$(wildcard tests/fuzz/*_fuzz.cc))
 

@@ -1,38 +1,14 @@
 #include "firmware/drivetok_loop.h"
 
+#include <cmath>
 #include <cstdio>
 #include <cstring>
+
+#include "firmware/stop_signals.h"
 
 namespace dtrt {
 
 namespace {
-
-volatile sig_atomic_t g_stop = 0;
-volatile sig_atomic_t g_signal = 0;
-
-void on_signal(int sig) {
-  g_stop = 1;
-  g_signal = sig;
-}
-
-// SIGINT / SIGTERM set the stop flag for the lifetime of this object (no SA_RESTART:
-// poll() returns EINTR and the loop sees the flag).
-struct StopSignals {
-  struct sigaction old_int, old_term;
-  StopSignals() {
-    g_stop = 0, g_signal = 0;
-    struct sigaction sa;
-    std::memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int);
-    sigaction(SIGTERM, &sa, &old_term);
-  }
-  ~StopSignals() {
-    sigaction(SIGINT, &old_int, nullptr);
-    sigaction(SIGTERM, &old_term, nullptr);
-  }
-};
 
 double ms(uint64_t ns) { return static_cast<double>(ns) * 1e-6; }
 
@@ -45,7 +21,7 @@ void mask_str(uint32_t valid, uint32_t n, char* out) {
 void report_failed_camera(const Drivetok& d, const FrameSet& set, long f) {
   for (uint32_t c = 0; c < d.n_cams(); ++c)
     if (set.failed & (1u << c)) {
-      std::fprintf(stderr, "drivetok: set %ld: camera %u %s: %s\n", f, c, d.rig.cams[c].name, set.first_error.message);
+      std::fprintf(stderr, "drivetok: set %ld: camera %u %s: %s\n", f, c, d.label(c), set.first_error.message);
       return;
     }
 }
@@ -67,14 +43,51 @@ uint32_t preprocess_set(Drivetok* d, const FrameSet& set) {
   return valid;
 }
 
-Status publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f) {
+// Every sink gets the set on its own: a failing one is counted, logged and backed off
+// (firmware/sink_retry.h); the others go on. Never stops the loop.
+void publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f, bool frame_ok) {
   TokenFileHeader h = d->proto;
+  h.frame_ok = frame_ok ? 1 : 0;
   h.frame_id = static_cast<uint64_t>(f);
   h.capture_timestamp_ns = set.t_first;
   h.camera_valid = valid;
   const void* tokens = d->pipe.pipe->scene_tokens().data;
-  for (auto& sk : d->sinks) DTRT_RETURN_IF_ERROR(sk->publish(h, tokens));
-  return Status::Ok();
+  for (size_t i = 0; i < d->sinks.size(); ++i) {
+    SinkRetry& r = d->sink_retry[i];
+    if (!r.due(f)) {
+      r.skipped_one();
+      continue;
+    }
+    const Status s = d->sinks[i]->publish(h, tokens);
+    char desc[160];
+    if (s.ok() && r.consecutive) {
+      d->sinks[i]->describe(desc, sizeof desc);
+      std::fprintf(stderr, "drivetok: set %ld: sink %s recovered after %u failure(s)\n", f, desc, r.consecutive);
+    }
+    if (s.ok()) {
+      r.succeeded();
+      continue;
+    }
+    r.failed(f, s);
+    d->sinks[i]->describe(desc, sizeof desc);
+    if (r.consecutive == 1 || r.consecutive % 16 == 0)
+      std::fprintf(stderr, "drivetok: set %ld: sink %s failed (%llu so far): %s; the other sinks go on, retrying it "
+                   "with back-off\n", f, desc, static_cast<unsigned long long>(r.failures), s.message);
+  }
+}
+
+// Non-finite scene tokens (a broken model or input) are a per-frame fault: counted, logged,
+// and published with frame_ok = 0 so that no consumer takes them for a scene.
+long count_nonfinite(const TensorView& t) {
+  const float* v = t.f32();
+  long bad = 0;
+  for (int64_t i = 0; i < t.numel(); ++i) bad += !std::isfinite(v[i]);
+  return bad;
+}
+
+void log_nonfinite(long f, long bad, long so_far) {
+  std::fprintf(stderr, "drivetok: set %ld: %ld non-finite scene token value(s): a frame fault, published with "
+               "frame_ok = 0 (%ld such set(s) so far)\n", f, bad, so_far);
 }
 
 struct SetTimes {
@@ -92,9 +105,9 @@ void log_set(const Drivetok& d, const FrameSet& set, const SetTimes& t, uint32_t
   for (uint32_t c = 0; c < n && valid != last_valid; ++c) {
     const uint32_t b = 1u << c;
     if ((last_valid & b) && !(valid & b))
-      std::printf("drivetok: set %ld: camera %u %s missed the deadline: invalid for this set\n", f, c, d.rig.cams[c].name);
+      std::printf("drivetok: set %ld: camera %u %s missed the deadline: invalid for this set\n", f, c, d.label(c));
     else if (!(last_valid & b) && (valid & b))
-      std::printf("drivetok: set %ld: camera %u %s is back\n", f, c, d.rig.cams[c].name);
+      std::printf("drivetok: set %ld: camera %u %s is back\n", f, c, d.label(c));
   }
   std::fflush(stdout);
 }
@@ -112,11 +125,12 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
   uint32_t last_valid = all;
   bool reported_empty = false;
   FrameSet set;
-  StopSignals signals;
+  const volatile sig_atomic_t* stop = StopSignals::flag();
   if (hooks && hooks->started) hooks->started(hooks->ctx);
-  while ((a.frames == 0 || c->sets < a.frames) && !g_stop) {
+  while ((a.frames == 0 || c->sets < a.frames) && !*stop) {
     const long f = c->sets++;
-    d->sync.collect(&set, &g_stop);
+    if (hooks && hooks->set_starting) hooks->set_starting(hooks->ctx, f);
+    d->sync.collect(&set, stop);
     if (set.stopped) {
       d->sync.release(&set);
       break;
@@ -139,7 +153,11 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
     if (valid != all) ++c->partial;
     Status s = d->pipe.pipe->run(valid);
     t.pub = monotonic_ns();
-    if (s.ok()) s = publish(d, set, valid, f);
+    if (s.ok()) {
+      const long bad = count_nonfinite(d->pipe.pipe->scene_tokens());
+      if (bad && (++c->nonfinite == 1 || (a.log_every && f % a.log_every == 0))) log_nonfinite(f, bad, c->nonfinite);
+      publish(d, set, valid, f, bad == 0);
+    }
     if (!s.ok()) {
       std::fprintf(stderr, "drivetok: %s\n", s.message);
       c->rc = 1;
@@ -153,7 +171,7 @@ void run_frame_loop(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok*
     if (ended) break;
   }
   if (hooks && hooks->finished) hooks->finished(hooks->ctx, c->sets);
-  c->signal = g_signal;
+  c->signal = StopSignals::signal_seen();
 }
 
 }  // namespace dtrt

@@ -43,12 +43,25 @@ void print_cameras(const Drivetok& d) {
     const CameraStats& st = cam.source()->stats;
     std::printf("drivetok: camera %u %-16s frames %llu used %llu dropped %llu short %llu errors %llu interrupted %llu "
                 "gaps %llu%s\n",
-                c, d.rig.cams[c].name, static_cast<unsigned long long>(st.frames),
+                c, d.label(c), static_cast<unsigned long long>(st.frames),
                 static_cast<unsigned long long>(st.used), static_cast<unsigned long long>(st.dropped),
                 static_cast<unsigned long long>(st.short_frames),
                 static_cast<unsigned long long>(st.errors + cam.preprocess_errors()),
                 static_cast<unsigned long long>(st.interrupted), static_cast<unsigned long long>(st.seq_gaps),
                 cam.recording() ? " (recorded)" : "");
+  }
+}
+
+// Per sink: sets published, failed attempts, sets skipped while backing off, the last error.
+void print_sinks(const Drivetok& d) {
+  for (size_t i = 0; i < d.sinks.size(); ++i) {
+    const SinkRetry& r = d.sink_retry[i];
+    char desc[160];
+    d.sinks[i]->describe(desc, sizeof desc);
+    std::printf("drivetok: sink %s: published %llu, failed %llu, skipped %llu (backing off)%s%s\n", desc,
+                static_cast<unsigned long long>(r.published), static_cast<unsigned long long>(r.failures),
+                static_cast<unsigned long long>(r.skipped), r.failures ? "; last error: " : "",
+                r.failures ? r.last_error.message : "");
   }
 }
 
@@ -81,7 +94,11 @@ void print_drivetok_report(const DrivetokArgs& a, const Drivetok& d, const LoopC
   std::printf("drivetok: frame sets  %ld: tokenised %ld (%ld with cameras missing), not tokenised %ld (no camera)%s\n",
               c.sets, c.tokenised, c.partial, c.empty,
               c.signal ? (c.signal == SIGINT ? "; stopped by SIGINT" : "; stopped by SIGTERM") : "");
+  if (c.nonfinite)
+    std::printf("drivetok: frame faults %ld set(s) with non-finite scene tokens, published with frame_ok = 0\n",
+                c.nonfinite);
   print_cameras(d);
+  print_sinks(d);
   std::printf("drivetok: stopped every camera and closed the sinks\n");
 }
 
