@@ -173,8 +173,11 @@ $(BUILD)/obj/gen/shipped_maps.o: $(BUILD)/gen/shipped_maps.cc
 	@mkdir -p $(dir $@)
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 
+# Objects a program links beside its main, before the libraries (dt-bench: its peak probe,
+# tools/bench/).
+PROGRAM_OBJS_dt-bench := $(call obj,$(wildcard tools/bench/*.cc))
 define program_rule
-$(call bin_name,$(1)): $(call obj,$(1)) $(LIBS)
+$(call bin_name,$(1)): $(call obj,$(1)) $(PROGRAM_OBJS_$(call prog_name,$(1))) $(LIBS)
 	@mkdir -p $$(dir $$@)
 	$$(CXX) $$(CXXFLAGS) $$^ -o $$@ $$(LDFLAGS) $$(LDLIBS)
 endef

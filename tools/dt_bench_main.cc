@@ -1,18 +1,19 @@
 // dt-bench: how fast the tokenizer and its hot kernels run here, against the machine's
-// measured peak and against the PyTorch reference (tools/bench_peer.py, run by
+// measured instruction peak and against the PyTorch reference (tools/bench_peer.py, run by
 // tools/bench.sh in the same run). JSON with --json.
-//   dt-bench --model M.dtm [--rig RIG.json] [--threads N] [--frames N] [--kernels auto|NAME]
-//            [--peer-json PEER.json] [--json OUT.json] [--kernels-only]
-// Prints: the kernel set; the measured peaks (a tight FMA loop and a tight VNNI loop on
-// every thread); per-stage time, GOP/s (2 × multiply-adds of the Linears/attention) and
-// share of the frame; arena and weight bytes; the largest int8 GEMM (ViT fc1 shape) as a
-// fraction of the VNNI peak; the tiled deformable-attention pass at the model's spatial
-// cross-attention shape; and, with --peer-json, the PyTorch times and the speed-up ratios.
-// Timings are medians over --frames runs after one warm-up.
-#if defined(__x86_64__)
-#include <immintrin.h>
-#endif
-
+//   dt-bench --model M.dtm [--rig RIG.json] [--threads N] [--warmup N] [--frames N | --seconds S]
+//            [--kernels auto|NAME] [--peer-json PEER.json] [--json OUT.json]
+// Prints: the kernel set; the peak probe (tools/bench/peak_probe.h: asm loops of each
+// multiply-add instruction the CPU has, on 1 and on N threads, as instructions per cycle at
+// the clock measured by a dependent add chain, and as GOP/s); per stage and per frame the
+// min / median / p90 / p99 / max time over the timed frames, the median's GOP/s (2 ×
+// multiply-adds of the Linears/attention), share of the frame and roofline fraction (GOP/s ÷
+// the probe's peak for the stage's precision at N threads); arena and weight bytes; the
+// largest int8 GEMM (ViT fc1 shape) against the 1- and N-thread int8 peak; the tiled
+// deformable-attention pass at the model's spatial cross-attention shape; and, with
+// --peer-json, the PyTorch times and the speed-up ratios. Any figure above the probe's peak
+// means the probe under-read (a kernel cannot beat the instruction): dt-bench then prints a
+// warning and sets `probe_suspect` in the JSON to the number of such figures.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -35,6 +36,8 @@
 #include "runtime/kernels/dispatch.h"
 #include "host/host_runtime.h"
 #include "host/thread_pool.h"
+#include "tools/bench/peak_probe.h"
+#include "tools/bench/spread.h"
 
 using namespace dtrt;
 
@@ -45,84 +48,6 @@ constexpr int64_t kTile = 64;  // BEV cells per MSDA task, as the tokenizer
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.empty() ? 0 : v[v.size() / 2];
-}
-
-// --- Peak loops: 24 independent accumulators, one dependent chain each ------------------
-#if defined(__x86_64__)
-__attribute__((target("avx512f,fma"))) double fma_loop(int64_t iters) {
-  __m512 acc[24];
-#pragma GCC unroll 24
-  for (int i = 0; i < 24; ++i) acc[i] = _mm512_set1_ps(static_cast<float>(i) * 1e-3f);
-  const __m512 a = _mm512_set1_ps(0.999f), b = _mm512_set1_ps(1e-4f);
-  for (int64_t it = 0; it < iters; ++it) {
-#pragma GCC unroll 24
-    for (int i = 0; i < 24; ++i) acc[i] = _mm512_fmadd_ps(acc[i], a, b);
-  }
-  __m512 s = acc[0];
-#pragma GCC unroll 24
-  for (int i = 1; i < 24; ++i) s = _mm512_add_ps(s, acc[i]);
-  alignas(64) float o[16];
-  _mm512_store_ps(o, s);
-  return static_cast<double>(o[0] + o[15]);
-}
-__attribute__((target("avx512f,avx512bw,avx512vnni"))) double vnni_loop(int64_t iters) {
-  __m512i acc[24];
-#pragma GCC unroll 24
-  for (int i = 0; i < 24; ++i) acc[i] = _mm512_set1_epi32(i);
-  const __m512i a = _mm512_set1_epi8(3), b = _mm512_set1_epi8(-2);
-  for (int64_t it = 0; it < iters; ++it) {
-#pragma GCC unroll 24
-    for (int i = 0; i < 24; ++i) acc[i] = _mm512_dpbusd_epi32(acc[i], a, b);
-  }
-  __m512i s = acc[0];
-#pragma GCC unroll 24
-  for (int i = 1; i < 24; ++i) s = _mm512_add_epi32(s, acc[i]);
-  alignas(64) int32_t o[16];
-  _mm512_store_si512(o, s);
-  // A sink for the result (the int32 lanes wrap by design); summed in double, since an int
-  // sum of two lanes can overflow.
-  return static_cast<double>(o[0]) + static_cast<double>(o[15]);
-}
-__attribute__((target("avx512f,avx512bf16"))) double bf16_loop(int64_t iters) {
-  __m512 acc[24];
-#pragma GCC unroll 24
-  for (int i = 0; i < 24; ++i) acc[i] = _mm512_set1_ps(static_cast<float>(i));
-  const __m512bh a = (__m512bh)_mm512_set1_epi32(0x3f803f80), b = (__m512bh)_mm512_set1_epi32(0x3c003c00);
-  for (int64_t it = 0; it < iters; ++it) {
-#pragma GCC unroll 24
-    for (int i = 0; i < 24; ++i) acc[i] = _mm512_dpbf16_ps(acc[i], a, b);
-  }
-  __m512 s = acc[0];
-#pragma GCC unroll 24
-  for (int i = 1; i < 24; ++i) s = _mm512_add_ps(s, acc[i]);
-  alignas(64) float o[16];
-  _mm512_store_ps(o, s);
-  return static_cast<double>(o[0] + o[15]);
-}
-bool have_avx512() { return std::strstr(kern::cpu_features(), "avx512vnni") != nullptr; }
-#endif
-
-// ops per second of `loop` on `threads` threads at once (ops = flop or int8 op: mul + add = 2).
-template <class F>
-double peak(F loop, double ops_per_iter, int threads) {
-  const int64_t iters = 4000000;
-  std::vector<double> best(threads, 0);
-  for (int rep = 0; rep < 3; ++rep) {
-    std::vector<std::thread> ts;
-    std::vector<double> secs(threads);
-    volatile double sink = 0;
-    for (int t = 0; t < threads; ++t)
-      ts.emplace_back([&, t] {
-        const double t0 = now_seconds();
-        sink = sink + loop(iters);
-        secs[t] = now_seconds() - t0;
-      });
-    for (auto& th : ts) th.join();
-    for (int t = 0; t < threads; ++t) best[t] = std::max(best[t], ops_per_iter * iters / secs[t]);
-  }
-  double total = 0;
-  for (double b : best) total += b;
-  return total;
 }
 
 // Multiply-adds of a node (what GOP/s counts: 2 per multiply-add).
@@ -184,16 +109,97 @@ struct Aligned {
   explicit Aligned(size_t n) : store(n + 64) { p = store.data() + (64 - reinterpret_cast<uintptr_t>(store.data()) % 64) % 64; }
 };
 
+
+// The precision of the model's Linears, which a stage's roofline divides by: int8 when any
+// weight is int8, else bf16 when any is bf16, else fp32. (The deformable attentions' fp32
+// sampling counts in its stage's GOP too; the int8 ceiling is above the fp32 one.)
+const char* model_precision(const ModelFile& f) {
+  bool bf16 = false;
+  for (uint32_t i = 0; i < f.n_tensors; ++i) {
+    if (f.table[i].dtype == static_cast<uint32_t>(DType::kI8)) return "int8";
+    bf16 = bf16 || f.table[i].dtype == static_cast<uint32_t>(DType::kBF16);
+  }
+  return bf16 ? "bf16" : "fp32";
+}
+
+// Figures against the probe's ceiling (PeakProbe::ceiling_gops). A figure above it means
+// the probe under-read: it is kept in `suspect`, printed and counted in the JSON.
+struct Roofline {
+  const bench::PeakProbe* probe;
+  std::vector<std::string> suspect;
+  double fraction(const std::string& what, double gops, const std::string& precision, bool all_threads) {
+    const double ceiling = probe->ceiling_gops(precision, all_threads);
+    if (ceiling <= 0 || gops <= 0) return 0;
+    if (gops > ceiling) {
+      char line[256];
+      std::snprintf(line, sizeof line, "%s: %.1f GOP/s > the %s peak %.1f GOP/s (%d thread(s))", what.c_str(), gops,
+                    precision.c_str(), ceiling, all_threads ? probe->threads : 1);
+      suspect.push_back(line);
+    }
+    return gops / ceiling;
+  }
+};
+
+void print_probe(const bench::PeakProbe& p) {
+  std::printf("peak probe (asm loops, independent accumulators, best of repeated runs): clock %.2f GHz "
+              "(dependent adds, 1 per cycle; %.2f GHz per thread with %d running)\n",
+              p.clock_ghz, p.clock_ghz_all, p.threads);
+  std::printf("  %-18s %-9s %9s %10s %10s %14s %10s\n", "instruction", "precision", "ops/instr", "IPC 1 thr",
+              "GOP/s", "IPC/thr at N", "GOP/s at N");
+  for (const bench::InstructionPeak& i : p.peaks)
+    std::printf("  %-18s %-9s %9.0f %10.2f %10.1f %14.2f %10.1f\n", i.instruction.c_str(), i.precision.c_str(),
+                i.ops_per_instruction, i.ipc_1t, i.gops_1t, i.ipc, i.gops);
+  if (!p.plausible) std::printf("  NOTE: %s\n", p.note.c_str());
+}
+
+// A precision's best instruction peak in GOP/s (0: none on this CPU).
+double best_gops(const bench::PeakProbe& p, const char* precision, bool all_threads) {
+  const bench::InstructionPeak* i = p.best(precision, all_threads);
+  return i ? (all_threads ? i->gops : i->gops_1t) : 0.0;
+}
+
+// peak.*: the old keys (scripts and dt-cost read fma_gflops and vnni_gops; vnni_gops is the
+// best int8 instruction, SDOT/SMMLA on aarch64) and the probe's own figures beside them.
+void write_peak_json(const bench::PeakProbe& p, JsonWriter* j) {
+  j->key("peak").begin_object().field("fma_gflops", best_gops(p, "fp32", true));
+  j->field("fma_gflops_1t", best_gops(p, "fp32", false)).field("vnni_gops", best_gops(p, "int8", true));
+  j->field("vnni_gops_1t", best_gops(p, "int8", false)).field("bf16_gflops_1t", best_gops(p, "bf16", false));
+  j->field("bf16_gflops", best_gops(p, "bf16", true)).field("threads", p.threads).field("clock_ghz", p.clock_ghz);
+  j->field("clock_ghz_all_threads", p.clock_ghz_all).field("plausible", p.plausible).field("note", p.note);
+  j->key("instructions").begin_array();
+  for (const bench::InstructionPeak& i : p.peaks) {
+    j->begin_object().field("instruction", i.instruction).field("precision", i.precision);
+    j->field("ops_per_instruction", i.ops_per_instruction).field("ipc_1t", i.ipc_1t).field("gops_1t", i.gops_1t);
+    j->field("ipc", i.ipc).field("gops", i.gops).end_object();
+  }
+  j->end_array().end_object();
+}
+
+void write_spread_json(const bench::Spread& sp, JsonWriter* j) {
+  j->field("min_s", sp.min).field("median_s", sp.median).field("p90_s", sp.p90).field("p99_s", sp.p99);
+  j->field("max_s", sp.max);
+}
+
+// One stage (or the frame) over the timed frames: its spread, GOP/s at the median and roofline.
+struct StageFigures {
+  bench::Spread time;
+  double gops = 0, roofline = 0;
+};
 }  // namespace
 
 int main(int argc, char** argv) {
-  Cli cli("dt-bench", "How fast the tokenizer and its hot kernels run here (medians after one warm-up).");
+  Cli cli("dt-bench", "How fast the tokenizer and its hot kernels run here, against the measured instruction peak.");
   std::string model_path, rig_path = default_rig_path(), json_path, peer_path, kernels = "auto";
-  int threads = 2, frames = 3;
+  int threads = 2, frames = 3, warmup = 1;
+  double seconds = 0;
   cli.model(&model_path).required();
   cli.rig(&rig_path);
   cli.threads(&threads);
-  cli.number("--frames", &frames, 1, 100000, "timed frames (after one warm-up)");
+  cli.number("--warmup", &warmup, 0, 100000, "untimed frames first (caches, page faults, the pool's threads)");
+  const CliOpt o_frames = cli.number("--frames", &frames, 1, 100000, "timed frames");
+  const CliOpt o_seconds =
+      cli.number("--seconds", &seconds, 0.001, 86400.0, "time frames until S seconds have passed (at least one)");
+  o_seconds.excludes(o_frames);
   cli.kernels(&kernels);
   cli.text("--peer-json", &peer_path, "PEER.json", "the PyTorch reference's times (tools/bench_peer.py)");
   cli.json(&json_path);
@@ -213,22 +219,13 @@ int main(int argc, char** argv) {
   const ModelConfig& cfg = model.file.config;
   ThreadPool pool(threads);
   const kern::KernelSet& ks = kern::kernels();
-  std::printf("dt-bench: %s (%s preset), %d thread(s), kernels %s, cpu: %s\n", model_path.c_str(), cfg.preset, threads,
-              ks.name, kern::cpu_features());
+  const std::string precision = model_precision(model.file);
+  std::printf("dt-bench: %s (%s preset, %s), %d thread(s), kernels %s, cpu: %s\n", model_path.c_str(), cfg.preset,
+              precision.c_str(), threads, ks.name, kern::cpu_features());
 
-  double fma_peak = 0, vnni_peak = 0, fma_peak1 = 0, vnni_peak1 = 0, bf16_peak1 = 0;
-#if defined(__x86_64__)
-  if (have_avx512()) {
-    fma_peak = peak(fma_loop, 24 * 16 * 2, threads);
-    vnni_peak = peak(vnni_loop, 24 * 64 * 2, threads);
-    fma_peak1 = peak(fma_loop, 24 * 16 * 2, 1);
-    vnni_peak1 = peak(vnni_loop, 24 * 64 * 2, 1);
-    bf16_peak1 = peak(bf16_loop, 24 * 32 * 2, 1);
-  }
-#endif
-  std::printf("measured peak: fp32 FMA %.1f GFLOP/s (1 thread %.1f), int8 VNNI %.1f GOP/s (1 thread %.1f), "
-              "bf16 dot 1 thread %.1f GFLOP/s\n",
-              fma_peak / 1e9, fma_peak1 / 1e9, vnni_peak / 1e9, vnni_peak1 / 1e9, bf16_peak1 / 1e9);
+  const bench::PeakProbe probe = bench::measure_peaks(threads);
+  print_probe(probe);
+  Roofline roof{&probe, {}};
 
   // --- The tokenizer, per stage ----------------------------------------------------------
   Timer timer;
@@ -249,17 +246,22 @@ int main(int argc, char** argv) {
   render_synthetic_frames(rig, cfg.img_h, cfg.img_w, 1, img.data());
   std::vector<double> frame_s;
   std::vector<std::vector<double>> node_s;
-  for (int f = 0; f <= frames; ++f) {
+  double timed_start = 0;
+  for (int f = 0;; ++f) {
     timer.total.assign(tok.node_count(), 0);
     std::memcpy(pipe.input().data, img.data(), img.size() * 4);
     const double t0 = now_seconds();
+    if (f == warmup) timed_start = t0;
     if (!(s = pipe.run()).ok()) {
       std::fprintf(stderr, "dt-bench: %s\n", s.message);
       return 1;
     }
-    if (f == 0) continue;  // warm-up
+    if (f < warmup) continue;
     frame_s.push_back(now_seconds() - t0);
     node_s.push_back(timer.total);
+    const bool done = o_seconds.given() ? now_seconds() - timed_start >= seconds || frame_s.size() >= 100000
+                                        : static_cast<int>(frame_s.size()) >= frames;
+    if (done) break;
   }
   // Visible (camera, cell) pairs for the MAC count of the cross-attention.
   std::vector<float> ref_cam(static_cast<size_t>(cfg.n_cams) * cfg_bev_cells(cfg) * cfg.z_anchors * 2);
@@ -268,26 +270,43 @@ int main(int argc, char** argv) {
   double pairs = 0;
   for (uint8_t v : vis) pairs += v;
 
-  std::map<std::string, double> kind_s, kind_macs;
+  // A stage is every node of one kind: its time in a frame is the sum over those nodes.
+  std::map<std::string, double> kind_macs;
+  std::map<std::string, std::vector<double>> kind_frame_s;
   std::vector<std::string> kinds;
   for (int i = 0; i < tok.node_count(); ++i) {
-    std::vector<double> per;
-    for (auto& fr : node_s) per.push_back(fr[i]);
     const std::string k = tok.node_kind(i);
-    if (!kind_s.count(k)) kinds.push_back(k);
-    kind_s[k] += median(per);
+    if (!kind_frame_s.count(k)) kinds.push_back(k), kind_frame_s[k].assign(node_s.size(), 0.0);
+    for (size_t f = 0; f < node_s.size(); ++f) kind_frame_s[k][f] += node_s[f][i];
     kind_macs[k] += node_macs(tok, i, pairs);
   }
-  const double frame = median(frame_s);
   double total_macs = 0;
   for (auto& kv : kind_macs) total_macs += kv.second;
+  auto figures = [&](const std::string& what, const std::vector<double>& times, double macs) {
+    StageFigures fig;
+    fig.time = bench::spread_of(times);
+    fig.gops = fig.time.median > 0 ? 2 * macs / fig.time.median / 1e9 : 0.0;
+    fig.roofline = roof.fraction(what, fig.gops, precision, true);
+    return fig;
+  };
+  std::map<std::string, StageFigures> stage;
+  for (const std::string& k : kinds) stage[k] = figures("stage " + k, kind_frame_s[k], kind_macs[k]);
+  const StageFigures frame_fig = figures("frame", frame_s, total_macs);
+  const double frame = frame_fig.time.median;
   size_t weight_bytes = 0;
   for (uint32_t i = 0; i < model.file.n_tensors; ++i) weight_bytes += model.file.table[i].nbytes;
-  std::printf("\nper stage (median of %d frame(s)):\n  %-14s %10s %8s %10s\n", frames, "stage", "ms", "share", "GOP/s");
-  for (const std::string& k : kinds)
-    std::printf("  %-14s %10.1f %7.1f%% %10.1f\n", k.c_str(), kind_s[k] * 1e3, 100 * kind_s[k] / frame,
-                kind_s[k] > 0 ? 2 * kind_macs[k] / kind_s[k] / 1e9 : 0.0);
-  std::printf("  %-14s %10.1f %7.1f%% %10.1f\n", "frame", frame * 1e3, 100.0, 2 * total_macs / frame / 1e9);
+  std::printf("\nper stage, %zu timed frame(s) after %d warm-up, %d thread(s); ms; roofline = GOP/s at the median "
+              "÷ the %s peak at %d thread(s), %.1f GOP/s:\n",
+              frame_s.size(), warmup, threads, precision.c_str(), threads, probe.ceiling_gops(precision, true));
+  std::printf("  %-14s %9s %9s %9s %9s %9s %7s %9s %9s\n", "stage", "min", "median", "p90", "p99", "max", "share",
+              "GOP/s", "roofline");
+  auto print_row = [&](const std::string& name, const StageFigures& f) {
+    std::printf("  %-14s %9.1f %9.1f %9.1f %9.1f %9.1f %6.1f%% %9.1f %8.1f%%\n", name.c_str(), f.time.min * 1e3,
+                f.time.median * 1e3, f.time.p90 * 1e3, f.time.p99 * 1e3, f.time.max * 1e3,
+                frame > 0 ? 100 * f.time.median / frame : 0.0, f.gops, 100 * f.roofline);
+  };
+  for (const std::string& k : kinds) print_row(k, stage[k]);
+  print_row("frame", frame_fig);
   std::printf("arena %zu bytes (planned %zu, persistent %zu), weights %zu bytes (file %zu)\n", ht.arena.size(),
               tok.summary().planned_bytes, tok.summary().persistent_bytes, weight_bytes, model.file.size);
 
@@ -331,10 +350,12 @@ int main(int argc, char** argv) {
     return 2.0 * M * K * N / median(ts);
   };
   const double g1 = gemm(1), gT = threads > 1 ? gemm(threads) : g1;
+  const double gemm_frac1 = roof.fraction("int8 GEMM, 1 thread", g1 / 1e9, "int8", false);
+  const double gemm_fracT = roof.fraction("int8 GEMM, all threads", gT / 1e9, "int8", true);
   std::printf("\nint8 GEMM %lldx%lldx%lld (ViT fc1, quantise+pack+epilogue included): %.1f GOP/s on 1 thread "
-              "(%.0f%% of VNNI peak), %.1f GOP/s on %d (%.0f%%)\n",
+              "(%.1f%% of the int8 peak), %.1f GOP/s on %d (%.1f%%)\n",
               static_cast<long long>(M), static_cast<long long>(K), static_cast<long long>(N), g1 / 1e9,
-              vnni_peak1 > 0 ? 100 * g1 / vnni_peak1 : 0.0, gT / 1e9, threads, vnni_peak > 0 ? 100 * gT / vnni_peak : 0.0);
+              100 * gemm_frac1, gT / 1e9, threads, 100 * gemm_fracT);
 
   // --- Tiled deformable attention: one spatial cross-attention sampling pass --------------
   const int64_t Nc = cfg_bev_cells(cfg), C = cfg.c_bev, H = cfg.ca_heads, L = cfg.ca_levels, P = cfg.ca_points,
@@ -409,7 +430,9 @@ int main(int argc, char** argv) {
   if (!peer_path.empty()) {
     peer = read_peer(peer_path);
     if (peer.count("forward_s")) {
-      double vit_ours = kind_s["patch_embed"] + kind_s["vit_block"] + kind_s["vit_tap"];
+      double vit_ours = 0;
+      for (const char* k : {"patch_embed", "vit_block", "vit_tap"})
+        if (stage.count(k)) vit_ours += stage[k].time.median;
       std::printf("\nPyTorch reference (fp32, OpenBLAS, %g threads): tokenize %.3f s, ViT %.3f s, MSDA pass %.3f s\n",
                   peer["threads"], peer["forward_s"], peer["vit_s"], peer["msda_ca_s"]);
       std::printf("speed-up vs PyTorch: tokenize %.2fx, ViT %.2fx, MSDA pass %.1fx\n", peer["forward_s"] / frame,
@@ -417,19 +440,31 @@ int main(int argc, char** argv) {
     }
   }
 
+  for (const std::string& why : roof.suspect)
+    std::printf("WARNING: probe_suspect: %s (a kernel cannot beat the instruction peak: the probe under-read)\n",
+                why.c_str());
+
   if (!json_path.empty()) {
     JsonWriter j;
     j.begin_object().field("model", model_path).field("preset", cfg.preset).field("threads", threads);
-    j.field("kernels", ks.name).field("cpu", kern::cpu_features());
-    j.key("peak").begin_object().field("fma_gflops", fma_peak / 1e9).field("fma_gflops_1t", fma_peak1 / 1e9);
-    j.field("vnni_gops", vnni_peak / 1e9).field("vnni_gops_1t", vnni_peak1 / 1e9).field("bf16_gflops_1t", bf16_peak1 / 1e9);
-    j.end_object().field("frame_s", frame).field("frame_gops", 2 * total_macs / frame / 1e9).key("stages").begin_object();
-    for (const std::string& k : kinds)
-      j.key(k).begin_object().field("s", kind_s[k]).field("gops", kind_s[k] > 0 ? 2 * kind_macs[k] / kind_s[k] / 1e9 : 0.0).end_object();
-    j.end_object().field("arena_bytes", ht.arena.size()).field("weight_bytes", weight_bytes);
+    j.field("kernels", ks.name).field("cpu", kern::cpu_features()).field("precision", precision);
+    j.field("warmup", warmup).field("frames", frame_s.size());
+    write_peak_json(probe, &j);
+    j.field("probe_suspect", roof.suspect.size()).key("probe_suspect_figures").begin_array();
+    for (const std::string& why : roof.suspect) j.value(why);
+    j.end_array().field("frame_s", frame).field("frame_gops", frame_fig.gops).key("frame").begin_object();
+    write_spread_json(frame_fig.time, &j);
+    j.field("gops", frame_fig.gops).field("roofline", frame_fig.roofline).end_object().key("stages").begin_object();
+    for (const std::string& k : kinds) {
+      j.key(k).begin_object().field("s", stage[k].time.median).field("gops", stage[k].gops);
+      write_spread_json(stage[k].time, &j);
+      j.field("roofline", stage[k].roofline).end_object();
+    }
+    j.end_object().field("roofline_peak_gops", probe.ceiling_gops(precision, true));
+    j.field("arena_bytes", ht.arena.size()).field("weight_bytes", weight_bytes);
     j.field("model_file_bytes", model.file.size).key("int8_gemm").begin_object().field("m", M).field("k", K).field("n", N);
-    j.field("gops_1t", g1 / 1e9).field("gops", gT / 1e9).field("frac_of_vnni_peak_1t", vnni_peak1 > 0 ? g1 / vnni_peak1 : 0.0);
-    j.field("frac_of_vnni_peak", vnni_peak > 0 ? gT / vnni_peak : 0.0).end_object().field("msda_ca_pass_s", msda_s);
+    j.field("gops_1t", g1 / 1e9).field("gops", gT / 1e9).field("frac_of_vnni_peak_1t", gemm_frac1);
+    j.field("frac_of_vnni_peak", gemm_fracT).end_object().field("msda_ca_pass_s", msda_s);
     if (peer.count("forward_s")) {
       j.key("pytorch").begin_object().field("forward_s", peer["forward_s"]).field("vit_s", peer["vit_s"]);
       j.field("msda_ca_s", peer["msda_ca_s"]).end_object().key("speedup").begin_object();
