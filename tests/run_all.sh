@@ -88,6 +88,8 @@ check "function-length check can fail"  tests/lib/check_function_length.sh --sel
 plain_only "ECU image: no exceptions, drivetok's tokens" tests/embedded/run.sh "$build"
 check "embedded-image check can fail"  tests/lib/check_embedded_image.sh --selftest
 check "tools: --help, --version, one vocabulary" "$py" tests/cli/test_tools.py "$build"
+check "dt-bench JSON: keys, spreads, roofline" "$py" tests/cli/test_bench_json.py "$build" "$work/tiny_i8.dtm" \
+  "$work/tiny.dtm"
 check "bad inputs give clear errors"  "$py" tests/bad_inputs/test_bad_inputs.py "$build"
 check "task metrics: C++ equals numpy"  "$py" tests/metrics/test_task_metrics.py "$build"
 check "task metrics end to end: C++ equals PyTorch" "$py" tests/metrics/test_task_eval.py "$build"

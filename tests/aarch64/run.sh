@@ -86,6 +86,12 @@ done
 for cpu in cortex-a53 max; do add "$cpu: golden tiny full mode vs host PyTorch" full_golden "$cpu"; done
 add "max: no heap calls, full mode (int8)" q max "$abuild/test/dt-test-no-alloc-full" "$work/int8.dtm" "$rig"
 add "max: no heap calls through the C API" q max "$abuild/test/dt-test-capi-no-alloc" "$work/int8.dtm" "$rig" 2 2
+# dt-bench's aarch64 peak probe (SMMLA, SDOT, BFMMLA, BFDOT on max; FMLA alone on
+# cortex-a53) runs to the end; its timings are the emulator's (it says so), not checked.
+for cpu in max cortex-a53; do
+  add "$cpu: dt-bench runs (peak probe)" q "$cpu" "$abuild/bin/dt-bench" --model "$work/int8.dtm" --rig "$rig" \
+    --frames 1 --warmup 0 --threads 2
+done
 add "runtime symbols (nm -u)" tests/lib/check_runtime_symbols.sh "$abuild/lib/libdtrt.a"
 add "per-ISA objects: no weak symbols" tests/lib/check_isa_objects.sh "$abuild"
 

@@ -1,0 +1,90 @@
+#!/usr/bin/env python3
+"""dt-bench's JSON report (tools/dt_bench_main.cc), on small models: one timed frame, no
+warm-up. Nothing about speed is asserted (the machine is shared); only the report's shape
+and the relations every run must keep:
+
+- the keys scripts read (tools/bench.sh, dt-cost): frame_s, frame_gops, peak.vnni_gops,
+  peak.fma_gflops, stages.*.s, int8_gemm.gops_1t / frac_of_vnni_peak_1t, msda_ca_pass_s;
+- the new ones beside them: the peak probe's instructions (IPC, GOP/s at 1 and N threads)
+  and clock, probe_suspect, per stage and frame min_s ≤ median_s ≤ p90_s ≤ p99_s ≤ max_s
+  and a roofline fraction;
+- every roofline fraction of a figure that does work is in (0, 1] unless probe_suspect is
+  set (then the figures above the peak are reported, not failed: the probe under-read on a
+  loaded machine), and a fraction above 1 always sets probe_suspect;
+- --seconds times at least one frame.
+
+  tests/cli/test_bench_json.py BUILD_DIR MODEL.dtm [MODEL.dtm ...]"""
+import json, os, subprocess, sys, tempfile
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lib"))
+from checks import check, finish  # noqa: E402
+
+BUILD, MODELS = sys.argv[1], sys.argv[2:]
+SPREAD = ["min_s", "median_s", "p90_s", "p99_s", "max_s"]
+
+
+def bench(model, out, *extra):
+    args = [os.path.join(BUILD, "bin", "dt-bench"), "--model", model, "--threads", "2", "--json", out, *extra]
+    p = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    try:
+        return p.returncode, json.load(open(out)), p.stderr
+    except (OSError, ValueError) as ex:
+        return p.returncode, None, f"{p.stderr} {ex}"
+
+
+def spread_ok(fig):
+    v = [fig.get(k) for k in SPREAD]
+    return all(isinstance(x, (int, float)) for x in v) and all(a <= b for a, b in zip(v, v[1:])) and v[0] > 0
+
+
+def old_keys_ok(d):
+    return (all(isinstance(d.get(k), (int, float)) for k in ("frame_s", "frame_gops", "msda_ca_pass_s"))
+            and all(isinstance(d["peak"].get(k), (int, float)) for k in ("vnni_gops", "fma_gflops", "vnni_gops_1t"))
+            and all(isinstance(s.get("s"), (int, float)) for s in d["stages"].values())
+            and all(k in d["int8_gemm"] for k in ("gops_1t", "gops", "frac_of_vnni_peak_1t", "frac_of_vnni_peak")))
+
+
+def probe_ok(d):
+    p = d["peak"]
+    ins = p.get("instructions", [])
+    fields = ("instruction", "precision", "ops_per_instruction", "ipc_1t", "gops_1t", "ipc", "gops")
+    return (len(ins) > 0 and all(all(k in i for k in fields) and i["gops_1t"] > 0 and i["gops"] > 0 for i in ins)
+            and p["clock_ghz"] > 0 and isinstance(p["plausible"], bool))
+
+
+def fractions(d):
+    """(name, fraction) of every figure that does work."""
+    out = [("frame", d["frame"]["roofline"])]
+    out += [(f"stage {k}", s["roofline"]) for k, s in d["stages"].items() if s["gops"] > 0]
+    g = d["int8_gemm"]
+    out += [("int8 GEMM 1 thread", g["frac_of_vnni_peak_1t"]), ("int8 GEMM", g["frac_of_vnni_peak"])]
+    return out
+
+
+with tempfile.TemporaryDirectory() as work:
+    for model in MODELS:
+        name = os.path.basename(model)
+        rc, d, err = bench(model, f"{work}/b.json", "--frames", "1", "--warmup", "0")
+        check(f"{name}: dt-bench --frames 1 --warmup 0 writes its JSON", rc == 0 and d is not None,
+              f"exit {rc}: {err.strip()[-300:]}")
+        if rc != 0 or d is None:
+            continue
+        check(f"{name}: the keys scripts read", old_keys_ok(d))
+        check(f"{name}: the peak probe's figures", probe_ok(d), json.dumps(d["peak"])[:300])
+        check(f"{name}: one timed frame, no warm-up", d.get("frames") == 1 and d.get("warmup") == 0)
+        stages_ok = all(spread_ok(s) and s["s"] == s["median_s"] for s in d["stages"].values())
+        check(f"{name}: min <= median <= p90 <= p99 <= max, per stage and frame",
+              stages_ok and spread_ok(d["frame"]) and d["frame_s"] == d["frame"]["median_s"])
+        suspect = d.get("probe_suspect")
+        above = [(n, f) for n, f in fractions(d) if f > 1]
+        check(f"{name}: probe_suspect counts the figures above the peak", isinstance(suspect, int) and
+              suspect == len(d.get("probe_suspect_figures", [])) and (suspect > 0 or not above), f"{suspect} {above}")
+        if suspect:
+            print(f"NOTE {name}: probe_suspect = {suspect}: {d['probe_suspect_figures']} (not a failure: a loaded "
+                  "machine can slow the probe more than the kernel)")
+        bad = [(n, f) for n, f in fractions(d) if not 0 < f <= 1 and not (suspect and f > 1)]
+        check(f"{name}: roofline fractions in (0, 1]", not bad, str(bad))
+    rc, d, err = bench(MODELS[0], f"{work}/s.json", "--seconds", "0.001", "--warmup", "0")
+    check("--seconds 0.001 times at least one frame", rc == 0 and d is not None and d["frames"] >= 1,
+          f"exit {rc}: {err.strip()[-300:]}")
+sys.exit(finish("dt-bench JSON"))
