@@ -55,8 +55,9 @@ ls -l "$out"/*.dtm | awk '{print $5 " bytes " $9}'
 # The machine is shared and its load swings (PyTorch's forward has measured 7 s and 17 s an
 # hour apart): the peer runs before the first and after every dt-bench, dt-bench prints the
 # ratio to the peer just before it, and the summary at the end divides by the FASTER of the
-# two peers around each run (the conservative ratio). dt-bench also prints the FMA/VNNI
-# peak it measured, a gauge of the load during its run.
+# two peers around each run (the conservative ratio). dt-bench also prints its peak probe
+# (instructions per cycle and GOP/s per multiply-add instruction), a gauge of the load
+# during its run, and the summary is one table with each run's roofline fraction.
 peer() {  # peer N: one PyTorch run into peer_N.json
   bench "PyTorch reference peer $1 (fp32, OpenBLAS)" \
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 tools/bench_peer.py --weights "$out/$preset.safetensors" \
@@ -69,21 +70,31 @@ for p in fp32 bf16 int8; do
     --frames "$frames" --peer-json "$out/peer_$i.json" --json "$out/bench_$p.json"
   i=$((i + 1)); peer $i
 done
-echo "== summary (ratio = PyTorch time / ours, PyTorch = the faster of the runs just before and after)"
+echo "== summary (ratio = PyTorch time / ours, PyTorch = the faster of the runs just before and after;"
+echo "   roofline = GOP/s ÷ the peak probe's instruction peak of the model's precision, same run, $threads thread(s))"
 /usr/bin/python3 - "$out" <<'PY'
 import json, sys
 out = sys.argv[1]
 peers = [json.load(open(f"{out}/peer_{i}.json")) for i in range(4)]
 runs = ", ".join("%.2f s" % p["forward_s"] for p in peers)
 print(f"  PyTorch tokenize runs: {runs}")
+print(f"  {'model':5s} {'frame s (min-max)':>22s} {'GOP/s':>7s} {'roofline':>8s} {'vs PyTorch':>10s} "
+      f"{'MSDA ms':>8s} {'vs PyTorch':>10s} {'int8 GEMM 1t':>13s} {'of peak':>7s} {'suspect':>7s}")
 for i, prec in enumerate(["fp32", "bf16", "int8"]):
     b = json.load(open(f"{out}/bench_{prec}.json"))
     fwd = min(peers[i]["forward_s"], peers[i + 1]["forward_s"])
     ca = min(peers[i]["msda_ca_s"], peers[i + 1]["msda_ca_s"])
-    g = b["int8_gemm"]
-    print(f"  {prec:5s} tokenize {b['frame_s']:.3f} s  vs PyTorch {fwd:.2f} s: {fwd / b['frame_s']:.2f}x;  "
-          f"MSDA pass {b['msda_ca_pass_s'] * 1e3:.1f} ms: {ca / b['msda_ca_pass_s']:.1f}x;  "
-          f"int8 GEMM {g['gops_1t']:.0f} GOP/s = {100 * g['frac_of_vnni_peak_1t']:.0f}% of the 1-thread VNNI peak")
+    g, f = b["int8_gemm"], b.get("frame", {})
+    spread = f"{b['frame_s']:.3f} ({f.get('min_s', 0):.3f}-{f.get('max_s', 0):.3f})"
+    print(f"  {prec:5s} {spread:>22s} {b['frame_gops']:7.0f} {100 * f.get('roofline', 0):7.1f}% "
+          f"{fwd / b['frame_s']:9.2f}x {b['msda_ca_pass_s'] * 1e3:8.1f} {ca / b['msda_ca_pass_s']:9.1f}x "
+          f"{g['gops_1t']:9.0f} GOP/s {100 * g['frac_of_vnni_peak_1t']:6.1f}% {b.get('probe_suspect', 0):7d}")
+for prec in ["fp32", "bf16", "int8"]:
+    p = json.load(open(f"{out}/bench_{prec}.json"))["peak"]
+    ins = ", ".join(f"{i['instruction']} {i['ipc_1t']:.2f}/{i['ipc']:.2f} IPC {i['gops_1t']:.0f}/{i['gops']:.0f} GOP/s"
+                    for i in p.get("instructions", []))
+    print(f"  probe during the {prec} run: clock {p.get('clock_ghz', 0):.2f} GHz; (1 thread/all) {ins}"
+          + ("" if p.get("plausible", True) else f"  NOTE: {p.get('note', '')}"))
 PY
 bench "kernel micro benchmarks (Google Benchmark)" "$build/bin/dt-bench-micro" --benchmark_min_time=0.2 \
   --benchmark_out="$out/micro.json" --benchmark_out_format=json
