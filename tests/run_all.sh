@@ -66,8 +66,10 @@ no_san "no heap calls, bf16, 2 threads" "$build/test/dt-test-no-alloc" "$work/ti
 no_san "no heap calls, fp32, 2 threads" "$build/test/dt-test-no-alloc" "$work/tiny.dtm" firmware/rigs/nuscenes6.json 2
 check "dt-accuracy tiny int8 (cos 0.999)" "$build/bin/dt-accuracy" --ref "$work/tiny.dtm" --model "$work/tiny_i8.dtm" \
   --frames 2 --min-cosine 0.999 --min-sqnr 30 --sensitivity 3 --json "$work/acc.json"
-check "dt-accuracy fails on a bad model" sh -c '! "$0" --ref "$1" --model "$2" --frames 1 --min-cosine 0.999999 > /dev/null' \
-  "$build/bin/dt-accuracy" "$work/tiny.dtm" "$work/tiny_i8.dtm"
+# Below a threshold: exit status 1 exactly (a crash or a usage error is not a pass), the
+# failing figure with its threshold, and the verdict.
+check "dt-accuracy fails on a bad model" tests/lib/expect_exit.sh 1 '^scene_tokens: cosine 0\.[0-9]+ \(min 1\.0000\)' \
+  '^FAIL$' -- "$build/bin/dt-accuracy" --ref "$work/tiny.dtm" --model "$work/tiny_i8.dtm" --frames 1 --min-cosine 0.999999
 no_san "no heap calls through the C API" "$build/test/dt-test-capi-no-alloc" "$work/tiny_i8.dtm" firmware/rigs/nuscenes6.json 2
 no_san "no heap calls in full mode"    "$build/test/dt-test-no-alloc-full" "$work/tiny.dtm" firmware/rigs/nuscenes6.json
 no_san "no heap calls, full mode, int8" "$build/test/dt-test-no-alloc-full" "$work/tiny_i8.dtm" firmware/rigs/nuscenes6.json
@@ -76,7 +78,7 @@ check "dt-accuracy tiny int8, full mode" "$build/bin/dt-accuracy" --ref "$work/t
 check "dt-accuracy tiny bf16, full mode" "$build/bin/dt-accuracy" --ref "$work/tiny.dtm" --model "$work/tiny_bf16.dtm" \
   --frames 2 --mode full --min-cosine 0.9999 --min-sqnr 38
 check "dt-cost: tiny int8 on orin (JSON)" "$build/bin/dt-cost" --model "$work/tiny_i8.dtm" --json "$work/cost.json"
-check "visibility PNG (nuscenes6)"    "$build/bin/dt-vis" --preset ecu --rig firmware/rigs/nuscenes6.json --mask "$work/mask.png"
+check "visibility PNG (nuscenes6)"    "$py" tests/cli/check_vis_png.py "$build" ecu firmware/rigs/nuscenes6.json
 check "runtime symbols (nm -u)"       tests/lib/check_runtime_symbols.sh "$build/lib/libdtrt.a"
 check "runtime symbols check can fail" tests/lib/check_runtime_symbols.sh --selftest
 plain_only "per-ISA objects: no weak symbols" tests/lib/check_isa_objects.sh "$build"

@@ -15,8 +15,11 @@ mkdir -p /dev/shm /run && mount -t tmpfs shm /dev/shm && mount -t tmpfs run /run
 say() { echo "DTVIMC: $*"; }
 fail=0
 bad() { say "FAIL: $*"; fail=1; }
+# The host's per-run nonce (kernel command line dtnonce=…), echoed in the RESULT line so
+# that a log left by an earlier run can never pass.
+nonce=$(sed -n 's/.*dtnonce=\([0-9a-zA-Z]*\).*/\1/p' /proc/cmdline)
 finish() {
-  [ $fail -eq 0 ] && say "RESULT PASS" || say "RESULT FAIL"
+  [ $fail -eq 0 ] && say "RESULT PASS nonce=$nonce" || say "RESULT FAIL nonce=$nonce"
   sync
   poweroff -f
 }

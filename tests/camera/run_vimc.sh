@@ -28,13 +28,20 @@ tools/vivid/make_initramfs.sh --out "$vm/vimc.cpio.gz" --kernel-dir "$kdir" --in
   --ko "$vimc" --bin "$build/bin/drivetok" "${extra[@]}" --tree "$lcdir:$lcdir" \
   --tree /usr/share/libcamera:/usr/share/libcamera \
   --file "$vm/tiny.dtm:/tiny.dtm" --file tests/vivid/rig_vivid6.json:/rig.json || exit 1
+# A fresh log and a per-run nonce the guest must echo in its RESULT line: an old log (or a
+# qemu that did not run) can never pass.
+nonce=$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')
+rm -f "$vm/vimc.log"
 t0=$SECONDS
-tools/vivid/run_vm.sh "$kdir/vmlinuz" "$vm/vimc.cpio.gz" "$vm/vimc.log" "${DT_VM_TIMEOUT:-240}"
+tools/vivid/run_vm.sh "$kdir/vmlinuz" "$vm/vimc.cpio.gz" "$vm/vimc.log" "${DT_VM_TIMEOUT:-240}" "dtnonce=$nonce"
+vm_rc=$?
 secs=$((SECONDS - t0))
+[ -f "$vm/vimc.log" ] || { echo "vimc: FAIL: no VM log (qemu exit $vm_rc)"; exit 1; }
 grep '^DTVIMC:' "$vm/vimc.log" | sed 's/^DTVIMC: //' | tail -n 40
-if grep -q '^DTVIMC: RESULT PASS' "$vm/vimc.log"; then
+[ "$vm_rc" -eq 0 ] || { echo "vimc: FAIL: qemu exited $vm_rc (VM ${secs} s, log $vm/vimc.log)"; exit 1; }
+if grep -q "^DTVIMC: RESULT PASS nonce=$nonce\$" "$vm/vimc.log"; then
   echo "vimc: PASS: libcamera 0.0.3 camera (vimc Sensor B) captured by drivetok's libcamera source and tokenised with five synthetic cameras (VM ${secs} s, log $vm/vimc.log)"
   exit 0
 fi
-echo "vimc: FAIL (VM ${secs} s, log $vm/vimc.log)"
+echo "vimc: FAIL: no 'RESULT PASS nonce=$nonce' from the guest of this run (VM ${secs} s, log $vm/vimc.log)"
 exit 1

@@ -4,13 +4,23 @@
 # libdtrt.a needs from outside; any of these is a failure.
 set -u
 if [ "${1:-}" = "--selftest" ]; then
-  # Show that the check can fail: a library that calls malloc must be caught.
+  # Show that the check can fail: a library that calls malloc must be caught. The bad
+  # library must be built (a missing library is "not built", not a caught malloc), the
+  # check must reject it and name malloc in its FAIL list.
   t=$(mktemp -d)
+  trap 'rm -rf "$t"' EXIT
   printf '#include <cstdlib>\nvoid* leak() { return std::malloc(4); }\n' > "$t/m.cc"
-  ${CXX:-g++} -c "$t/m.cc" -o "$t/m.o" && ar rcs "$t/libbad.a" "$t/m.o"
-  if "$0" "$t/libbad.a" > "$t/out" 2>&1; then echo "runtime-symbols selftest: FAIL (malloc not caught)"; rm -rf "$t"; exit 1; fi
-  grep -q malloc "$t/out" && echo "runtime-symbols selftest: PASS (a library calling malloc is rejected)"
-  rm -rf "$t"
+  if ! ${CXX:-g++} -c "$t/m.cc" -o "$t/m.o" || ! ar rcs "$t/libbad.a" "$t/m.o" || [ ! -s "$t/libbad.a" ]; then
+    echo "runtime-symbols selftest: FAIL (could not build the bad library with ${CXX:-g++}: nothing was tested)"
+    exit 1
+  fi
+  if "$0" "$t/libbad.a" > "$t/out" 2>&1; then echo "runtime-symbols selftest: FAIL (malloc not caught)"; exit 1; fi
+  if ! grep -q 'runtime-symbols: FAIL' "$t/out" || ! grep -qx '  malloc' "$t/out"; then
+    echo "runtime-symbols selftest: FAIL (the check failed, but not by naming malloc):"
+    sed 's/^/  /' "$t/out"
+    exit 1
+  fi
+  echo "runtime-symbols selftest: PASS (a library calling malloc is rejected, malloc named)"
   exit 0
 fi
 lib=${1:-build/lib/libdtrt.a}

@@ -43,6 +43,12 @@ std::vector<const kern::KernelSet*> fast_sets() {
   return out;
 }
 
+// The fast sets of this CPU, or the test is reported SKIPPED (never a vacuous pass) on a
+// machine that runs only the scalar set.
+#define FAST_SETS_OR_SKIP(var)                                                       \
+  const std::vector<const kern::KernelSet*> var = fast_sets();                       \
+  if (var.empty()) GTEST_SKIP() << "no fast kernel set on this CPU (scalar only)"
+
 std::vector<float> rnd(SplitMix64* r, size_t n, float lo = -1.0f, float hi = 1.0f) {
   std::vector<float> v(n);
   for (float& x : v) x = r->uniform(lo, hi);
@@ -57,7 +63,8 @@ const Shape kShapes[] = {{1, 1, 1},   {3, 5, 7},     {16, 16, 12},  {17, 33, 13}
 
 TEST(GemmSimd, LinearF32MatchesReference) {
   SplitMix64 r{1};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (const Shape& s : kShapes)
       for (int act = 0; act < 2; ++act) {
         const int64_t ldx = s.K + 3, ldy = s.N + 2;
@@ -82,7 +89,8 @@ TEST(GemmSimd, LinearF32MatchesReference) {
 
 TEST(GemmSimd, LinearBf16MatchesReference) {
   SplitMix64 r{2};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (const Shape& s : kShapes) {
       const int64_t ldx = s.K, ldy = s.N;
       auto x = rnd(&r, s.M * ldx), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
@@ -104,7 +112,8 @@ TEST(GemmSimd, LinearBf16MatchesReference) {
 
 TEST(GemmSimd, LinearS8BitExact) {
   SplitMix64 r{3};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (const Shape& s : kShapes)
       for (int mode = 0; mode < 3; ++mode) {  // 0: fp32 out, 1: fp32 + ReLU, 2: int8 out
         const int64_t ldx = s.K + 1, ldy = s.N + 3;
@@ -136,7 +145,8 @@ TEST(GemmSimd, LinearS8BitExact) {
 
 TEST(GemmSimd, GemmNnMatchesReference) {
   SplitMix64 r{4};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (const Shape& s : kShapes) {
       const int64_t lda = s.K + 1, ldb = s.N + 5, ldc = s.N + 1;
       auto a = rnd(&r, s.M * lda), b = rnd(&r, s.K * ldb);
@@ -158,7 +168,8 @@ TEST(GemmSimd, GemmNnMatchesReference) {
 
 TEST(GemmSimd, RowKernelsMatchReference) {
   SplitMix64 r{5};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (int64_t n : {1, 7, 16, 33, 384, 705}) {
       auto x = rnd(&r, 3 * n, -30.0f, 30.0f);
       // softmax with scale: max relative error 2e-6 per probability
@@ -183,7 +194,8 @@ TEST(GemmSimd, RowKernelsMatchReference) {
 
 TEST(GemmSimd, AttentionMatchesReferenceHead) {
   SplitMix64 r{6};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (int64_t nk : {1, 5, 70, 129}) {
       const int64_t hd = 32, ld = 3 * 64;
       auto qkv = rnd(&r, nk * ld, -2.0f, 2.0f);
@@ -201,7 +213,8 @@ TEST(GemmSimd, AttentionMatchesReferenceHead) {
 // Row quantisation: bit-exact, incl. tails, an all-zero row, NaN and infinity; q = null.
 TEST(GemmSimd, QuantizeRowsS8MatchesReferenceBitExactly) {
   SplitMix64 r{7};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (int64_t n : {1, 5, 16, 17, 64, 70, 704}) {
       const int64_t rows = 5, ld = n + 3;
       auto x = rnd(&r, rows * ld, -3.0f, 3.0f);
@@ -225,7 +238,8 @@ TEST(GemmSimd, QuantizeRowsS8MatchesReferenceBitExactly) {
 // exp(x·scale − max): within 3e-7 relative of the reference; the row maximum exactly 1.
 TEST(GemmSimd, ExpRowsMatchesReference) {
   SplitMix64 r{8};
-  for (const kern::KernelSet* ks : fast_sets())
+  FAST_SETS_OR_SKIP(sets);
+  for (const kern::KernelSet* ks : sets)
     for (int64_t n : {1, 7, 16, 33, 704}) {
       const int64_t rows = 3, ld = n + 5;
       auto x = rnd(&r, rows * ld, -30.0f, 30.0f);
@@ -250,6 +264,7 @@ TEST(GemmSimd, ExpRowsMatchesReference) {
 TEST(GemmSimd, AttentionS8MatchesReferenceHead) {
   SplitMix64 r{9};
   std::vector<const kern::KernelSet*> sets = fast_sets();
+  const bool no_fast_set = sets.empty();
   sets.insert(sets.begin(), kern::scalar_kernels());
   for (int64_t nk : {0, 1, 5, 70, 129, 200})
     for (int64_t hd : {8, 33, 64}) {
@@ -293,6 +308,7 @@ TEST(GemmSimd, AttentionS8MatchesReferenceHead) {
           for (int64_t d = hd; d < 64; ++d) ASSERT_EQ(o[i * 64 + d], 7.0f) << "wrote past hd";
       }
     }
+  if (no_fast_set) GTEST_SKIP() << "scalar composite checked; no fast kernel set on this CPU to compare";
 }
 
 }  // namespace

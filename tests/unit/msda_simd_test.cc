@@ -20,6 +20,7 @@ TEST(MsdaSimd, HeadMajorMatchesReferenceAndFastSets) {
   const ref::MsdaLevels lv{4, hw, start};
   const kern::KernelSet* sets[kern::kMaxKernelSets];
   const int nsets = kern::available_kernels(sets, kern::kMaxKernelSets);
+  int nfast = 0;
   for (int64_t hd : {1, 8, 16, 32, 40, 64}) {
     const int64_t H = 3, P = 5, nq = 9, C = H * hd;
     std::vector<float> v(keys * C), vhm(keys * C), loc(nq * H * 4 * P * 2), aw(nq * H * 4 * P);
@@ -41,12 +42,15 @@ TEST(MsdaSimd, HeadMajorMatchesReferenceAndFastSets) {
     double mag = 0;
     for (float x : aw) mag += x;
     for (int s = 0; s < nsets; ++s) {
+      if (sets[s] == kern::scalar_kernels()) continue;  // the reference itself
+      nfast += hd == 1;
       std::vector<float> c(nq * C, 0.5f), d0(nq * C, 0.5f);
       sets[s]->msda_hm_f32(vhm.data(), keys, lv, H, hd, loc.data(), aw.data(), nq, P, c.data(), true);
       ref::msda_hm_f32(vhm.data(), keys, lv, H, hd, loc.data(), aw.data(), nq, P, d0.data(), true);
       for (size_t i = 0; i < c.size(); ++i) ASSERT_NEAR(c[i], d0[i], 1e-5 * mag) << sets[s]->name << " hd " << hd;
     }
   }
+  if (nfast == 0) GTEST_SKIP() << "head-major reference checked; no fast kernel set on this CPU to compare";
 }
 
 }  // namespace

@@ -21,16 +21,23 @@ fi
 tools/vivid/make_initramfs.sh --out "$vm/vivid.cpio.gz" --kernel-dir "$kdir" --init tests/vivid/guest_vivid.sh \
   --module vivid --bin "$build/bin/drivetok" --bin "$build/test/dt-test-loop-alloc" --bin "$(command -v v4l2-ctl)" \
   --file "$vm/tiny.dtm:/tiny.dtm" --file tests/vivid/rig_vivid6.json:/rig.json || exit 1
+# A fresh log and a per-run nonce the guest must echo in its RESULT line: an old log (or a
+# qemu that did not run) can never pass.
+nonce=$(od -An -N8 -tx1 /dev/urandom | tr -d ' \n')
+rm -f "$vm/vivid.log"
 t0=$SECONDS
-tools/vivid/run_vm.sh "$kdir/vmlinuz" "$vm/vivid.cpio.gz" "$vm/vivid.log" "${DT_VM_TIMEOUT:-300}"
+tools/vivid/run_vm.sh "$kdir/vmlinuz" "$vm/vivid.cpio.gz" "$vm/vivid.log" "${DT_VM_TIMEOUT:-300}" "dtnonce=$nonce"
+vm_rc=$?
 secs=$((SECONDS - t0))
+[ -f "$vm/vivid.log" ] || { echo "vivid: FAIL: no VM log (qemu exit $vm_rc)"; exit 1; }
 grep '^DTVIVID:' "$vm/vivid.log" | grep -vE 'run[0-9]: drivetok:   ->' | sed 's/^DTVIVID: //' | tail -n 80
 
 fail=0
 need() {  # need PATTERN WHAT
   grep -qE "$1" "$vm/vivid.log" || { echo "vivid: FAIL: $2"; fail=1; }
 }
-need '^DTVIVID: RESULT PASS' "the guest's checks (see above)"
+[ "$vm_rc" -eq 0 ] || { echo "vivid: FAIL: qemu exited $vm_rc"; fail=1; }
+need "^DTVIVID: RESULT PASS nonce=$nonce\$" "the guest's checks of this run (see above; nonce $nonce)"
 need 'run1: drivetok: camera 0 .*YUYV .*single-planar' "camera 0: YUYV on the single-planar API"
 need 'run1: drivetok: camera 1 .*NV12 .*single-planar' "camera 1: NV12 on the single-planar API"
 need 'run1: drivetok: camera 2 .*NM12 .*2 memory planes.*multi-planar' "camera 2: NV12M (two planes) on the multi-planar API"
