@@ -24,7 +24,14 @@ finish() {
   poweroff -f
 }
 while read -r m; do insmod "/lib/modules/$m" 2>/dev/null || bad "insmod $m"; done < /etc/modules.load
-sleep 1
+# vimc registers its media graph when its component device binds: wait for the media node
+# (registered after every video and subdev node of the graph) and a capture node, polled
+# (10 s at most, for a driver that never binds) instead of a guessed sleep.
+i=0
+until { [ -e /dev/media0 ] && ls /dev | grep -q '^video'; } || [ $i -ge 100 ]; do
+  sleep 0.1; i=$((i + 1))
+done
+[ $i -lt 100 ] || bad "vimc's media and video nodes did not appear within 10 s"
 mkdir -p /run/udev/data
 for d in /sys/dev/char/*; do : > "/run/udev/data/c$(basename "$d")"; done
 say "media devices: $(ls /dev | grep -E '^(media|video|v4l-subdev)' | tr '\n' ' ')"

@@ -27,6 +27,23 @@ def run(args, timeout=120):
     return p.returncode, p.stdout + p.stderr, time.monotonic() - t0
 
 
+def wait_for_line(p, pattern, limit_s):
+    """Reads p's output (unbuffered, from its pipe) until a line matches pattern: (text so
+    far, matched). limit_s only bounds a hung program: the match ends the wait, so it is no
+    timing guess."""
+    import select
+    fd, buf, t_end = p.stdout.fileno(), b"", time.monotonic() + limit_s
+    while time.monotonic() < t_end:
+        r, _, _ = select.select([fd], [], [], max(0.0, t_end - time.monotonic()))
+        chunk = os.read(fd, 65536) if r else b""
+        if not chunk:
+            break
+        buf += chunk
+        if any(re.search(pattern, ln) for ln in buf.decode(errors="replace").splitlines()):
+            return buf.decode(errors="replace"), True
+    return buf.decode(errors="replace"), False
+
+
 def dtt(path):
     """(frame_id, camera_valid, payload bytes) of a .dtt file."""
     b = open(path, "rb").read()
@@ -88,12 +105,18 @@ def main():
         rc, out, _ = run([DT, "--model", m, "--rig", bad_rig], timeout=30)
         check("rig with a malformed source field: clear error", rc == 1 and "camera 2 (CAM_FRONT_LEFT)" in out, f"exit {rc}")
 
-        # SIGINT / SIGTERM.
+        # SIGINT / SIGTERM, sent once the loop runs: after its first "drivetok: set N" line, not
+        # after a guessed sleep. (Not after "running until SIGINT/SIGTERM": drivetok prints that
+        # at the end of set-up, before the loop installs its signal handlers, so a signal right
+        # after it could still take the default action.) The 2 s bound on the stop is the
+        # behaviour under test (the loop wakes at least every frame, 50 ms at 20 fps: 40x margin).
         for sig, name in [(signal.SIGINT, "SIGINT"), (signal.SIGTERM, "SIGTERM")]:
-            p = subprocess.Popen(base + ["--frames", "0", "--log-every", "0", "--out", f"{work}/sig.dtt"] +
+            p = subprocess.Popen(base + ["--frames", "0", "--log-every", "1", "--out", f"{work}/sig.dtt"] +
                                  sum((["--cam", "synthetic,fps=20"] for _ in range(6)), []),
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-            time.sleep(1.5)
+            head, ready = wait_for_line(p, r"^drivetok: set \d+ ", 60.0)
+            check(f"{name}: the loop ran before the signal", ready,
+                  "first set line seen" if ready else "no 'drivetok: set' line: " + head[-300:])
             t0 = time.monotonic()
             p.send_signal(sig)
             try:
@@ -101,6 +124,7 @@ def main():
             except subprocess.TimeoutExpired:
                 p.kill(); out, _ = p.communicate()
             took = time.monotonic() - t0
+            out = head + out
             check(f"{name}: clean stop, every camera released",
                   p.returncode == 0 and f"stopped by {name}" in out and "stopped every camera" in out and took < 2.0,
                   f"exit {p.returncode} after {took:.2f} s")
