@@ -278,6 +278,14 @@ test-vimc: deps
 	@$(MAKE) --no-print-directory all
 	@tests/camera/run_vimc.sh $(BUILD)
 
+# Mutation testing (not a CI step: about a minute per mutation): each mutation of
+# tests/mutation/mutations.txt on a scratch copy under $(BUILD)/mutate, rebuilt and checked;
+# report in $(BUILD)/mutate/report.json. MUTATE_ONLY=id,prefix* runs a subset.
+.PHONY: mutate
+mutate: deps
+	@$(MAKE) --no-print-directory all
+	@/usr/bin/python3 tests/mutation/mutate.py --build $(BUILD) $(if $(MUTATE_ONLY),--only '$(MUTATE_ONLY)')
+
 test-aarch64: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all
