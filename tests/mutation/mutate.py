@@ -95,6 +95,7 @@ def seed_scratch(build, scratch):
         if not os.path.exists(dst) or os.path.getmtime(dst) != os.path.getmtime(os.path.join(ROOT, rel)):
             shutil.copy2(os.path.join(ROOT, rel), dst)
     sb = os.path.join(src, "build")
+    os.makedirs(sb, exist_ok=True)
     for d in ("obj", "lib", "gen"):
         if os.path.isdir(os.path.join(build, d)):
             subprocess.run(["cp", "-a", "-T", os.path.join(build, d), os.path.join(sb, d)], check=True)
