@@ -46,6 +46,7 @@ work=$(mktemp -d); trap 'rm -rf "$log" "$work"' EXIT
 check "unit tests (gtest)"            "$build/test/dt-unit-tests"
 check "golden tiny vs PyTorch"        tests/golden/run_golden.sh "$build" tiny 7
 check "golden tiny vs PyTorch, seed 2" tests/golden/run_golden.sh "$build" tiny 2
+check "golden tiny, 2 BEV encoder layers" tests/golden/run_golden_custom.sh "$build" tiny 7 enc_layers=2
 check "golden ecu encoder (12 blocks), small BEV" tests/golden/run_golden_custom.sh "$build" ecu 7 enc_layers=1 \
   bev_h=64 bev_w=64 tok_patch=2
 check "golden paper encoder, first 3 blocks" tests/golden/run_golden_custom.sh "$build" paper 7 vit_depth=3 \

@@ -26,7 +26,7 @@ rig=firmware/rigs/nuscenes6.json
 cpus=(max cortex-a53 cortex-a72 cortex-a76 neoverse-n1)
 declare -A expect=([cortex-a53]=arm-neon [cortex-a72]=arm-neon [cortex-a76]=arm-dotprod [neoverse-n1]=arm-dotprod
                    [max]=arm-bf16)
-kernel_tests='KernelTable.*:GemmSimd.*:MsdaSimd.*:Preprocess.*:CApi.*'
+kernel_tests='KernelTable.*:GemmSimd.*:MsdaSimd.*:KernelBranches.*:Preprocess.*:CApi.*'
 q() { local cpu=$1; shift; qemu-aarch64 -cpu "$cpu" -L /usr/aarch64-linux-gnu "$@"; }
 file "$abuild/bin/dt-run" | grep -q aarch64 || { echo "not an aarch64 build: $abuild"; exit 1; }
 t_start=$SECONDS

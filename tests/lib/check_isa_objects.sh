@@ -14,7 +14,9 @@ if [ "${1:-}" = "--selftest" ]; then
   printf 'inline __attribute__((noinline)) int twice(int x) { return 2 * x; }\nint (*keep)(int) = twice;\n' > "$t/m.cc"
   ${CXX:-g++} -O2 -c "$t/m.cc" -o "$t/obj/runtime/kernels/x86/bad_avx2.o" || exit 1
   if "$0" "$t" > "$t/out" 2>&1; then echo "isa-objects selftest: FAIL (an out-of-line inline function was not caught)"; exit 1; fi
-  grep -q twice "$t/out" && echo "isa-objects selftest: PASS (a weak symbol in an ISA object is rejected)"
+  # Rejected for the planted symbol, not for another reason (no objects found, nm missing).
+  grep -q twice "$t/out" || { echo "isa-objects selftest: FAIL (rejected, but not for the weak symbol):"; sed 's/^/  /' "$t/out"; exit 1; }
+  echo "isa-objects selftest: PASS (a weak symbol in an ISA object is rejected)"
   exit 0
 fi
 build=${1:-build}
