@@ -73,7 +73,9 @@ every_set_on_max() {  # each arm set forced by name on max, every precision
   echo "max: fp32, int8 and bf16 on arm-neon, arm-dotprod and arm-i8mm"
 }
 
-add "max: unit tests (all)" q max "$abuild/test/dt-unit-tests"
+# All but the dropped-camera equivalence: three whole tiny runs, about 2.5 min under qemu,
+# of graph code with no kernel-set or architecture dependence (the x86 run makes it).
+add "max: unit tests (all)" q max "$abuild/test/dt-unit-tests" --gtest_filter='-VisibilityBorder.DroppedCamera*'
 for cpu in cortex-a53 cortex-a72 cortex-a76 neoverse-n1; do
   add "$cpu: kernel-set unit tests" q "$cpu" "$abuild/test/dt-unit-tests" --gtest_filter="$kernel_tests"
 done

@@ -5,7 +5,9 @@ Each mutation of tests/mutation/mutations.txt (format: the comment at the top of
 is applied to a scratch copy of the source tree, the copy is rebuilt incrementally, and the
 mutation's named checks run, fastest first, until one fails:
 
-  killed      a check failed (or the mutant did not build: "killed (build)")
+  killed      a check failed
+  stillborn   the mutant does not build (e.g. -Werror on an unused variable): no test
+              was run, so it counts as neither killed nor survived; rewrite the mutation
   survived    every check passed: a hole in the tests, to be closed by a new test
   equivalent  every check passed and the list argues the mutant equivalent ("equiv:" note)
 
@@ -205,7 +207,7 @@ def main():
         result, by = None, None
         t_build = time.time()
         if run(make + ["build/" + t for t in TARGETS], src, 3600, log) != 0:
-            result, by = "killed", "build"
+            result, by = "stillborn", "build"
         t_build = time.time() - t_build
         if result is None:
             for c in m["checks"]:
@@ -221,7 +223,7 @@ def main():
         print(f"  [{i + 1:3d}/{len(muts)}] {m['id']:<28} {result:<10} {secs:6.0f} s  {by or ''}", flush=True)
         with open(os.path.join(scratch, "report.json"), "w") as f:
             json.dump({"mutations": results}, f, indent=1)
-    counts = {k: sum(r["result"] == k for r in results) for k in ("killed", "survived", "equivalent")}
+    counts = {k: sum(r["result"] == k for r in results) for k in ("killed", "survived", "equivalent", "stillborn")}
     total = time.time() - t0
     per = sum(r["seconds"] for r in results) / max(1, len(results))
     summary = {**counts, "total": len(results), "seconds": round(total), "seconds_per_mutation": round(per, 1)}
@@ -230,9 +232,10 @@ def main():
     print(f"\n| id | file | result | killed by | s |\n|---|---|---|---|---|")
     for r in results:
         print(f"| {r['id']} | {r['file']} | {r['result']} | {r['killed_by'] or '-'} | {r['seconds']:.0f} |")
-    print(f"\nmutate: {counts['killed']} killed, {counts['survived']} survived, {counts['equivalent']} equivalent "
-          f"of {len(results)}; {per:.0f} s per mutation ({total:.0f} s in all); report {scratch}/report.json")
-    return 1 if counts["survived"] else 0
+    print(f"\nmutate: {counts['killed']} killed, {counts['survived']} survived, {counts['equivalent']} equivalent, "
+          f"{counts['stillborn']} stillborn (did not build) of {len(results)}; {per:.0f} s per mutation "
+          f"({total:.0f} s in all); report {scratch}/report.json")
+    return 1 if counts["survived"] or counts["stillborn"] else 0
 
 
 if __name__ == "__main__":

@@ -223,6 +223,32 @@ TEST(KernelBranches, ExpRowsOnLargeAndMaskedScores) {
       }
 }
 
+// Row quantisation on a rounding boundary: q = round(x · (1 / (max/127))). For this row
+// maximum 1/(m/127) and 127/m are different floats, and x · each rounds to a different
+// integer (2 vs 1): a kernel that computes its inverse scale the other way is not bit-exact.
+TEST(KernelBranches, QuantizeRowsS8OnARoundingBoundary) {
+  FAST_OR_SKIP(sets);
+  auto from_bits = [](uint32_t u) {
+    float f;
+    std::memcpy(&f, &u, 4);
+    return f;
+  };
+  const float m = from_bits(1081376603u), x = from_bits(1027133734u);  // 3.8202732, 0.045121334
+  ASSERT_NE(1.0f / (m / 127.0f), 127.0f / m) << "the probe needs the two inverses to differ";
+  for (const kern::KernelSet* ks : sets)
+    for (int64_t n : {2, 16, 17, 33}) {
+      std::vector<float> row(static_cast<size_t>(n), 0.01f);
+      row[0] = m, row[static_cast<size_t>(n - 1)] = x;
+      std::vector<int8_t> q0(static_cast<size_t>(n)), q1(static_cast<size_t>(n));
+      float s0, s1;
+      ref::quantize_rows_s8(row.data(), 1, n, n, q0.data(), n, &s0);
+      ks->quantize_rows_s8(row.data(), 1, n, n, q1.data(), n, &s1);
+      ASSERT_EQ(q0[static_cast<size_t>(n - 1)], 2) << "the reference: round(x / (m / 127)) = 2";
+      ASSERT_EQ(q1, q0) << ks->name << " n " << n;
+      ASSERT_EQ(std::memcmp(&s0, &s1, 4), 0) << ks->name;
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // LayerNorm, GELU, add.
 

@@ -134,10 +134,14 @@ TEST(MaskedAttention, FullyMaskedRowsGiveZerosNotNaN) {
       }
     expect_close(got, want, max_abs(p.v), "with empty rows");
   }
-  // Everything masked: all zeros.
-  Problem z = random_problem(10, 10, 4, 0.0, 6);
-  Tiling x = tile(z, 4, 4);
-  for (float o : run_tiled(z, x.t, 4, 4)) EXPECT_EQ(o, 0.0f);
+  // Everything masked: all zeros, the tiled kernel and the dense oracle; and with a single
+  // key (no other key to make the row's sum non-zero).
+  for (int64_t nk : {int64_t{10}, int64_t{1}}) {
+    Problem z = random_problem(10, nk, 4, 0.0, 6);
+    Tiling x = tile(z, 4, 4);
+    for (float o : run_tiled(z, x.t, 4, 4)) EXPECT_EQ(o, 0.0f) << "nk " << nk;
+    for (float o : run_dense(z)) EXPECT_EQ(o, 0.0f) << "dense oracle, nk " << nk;
+  }
 }
 
 // A masked pair contributes exactly nothing: keys that every query masks may hold NaN in

@@ -93,6 +93,20 @@ TEST(QuantCalib, ScaleMethods) {
   EXPECT_GT(m * 127.0f, 0.5f);   // keeps the bulk
 }
 
+// The percentile rule at its boundary: the first bin whose cumulative count reaches the
+// wanted share (>=), not the first that exceeds it.
+TEST(QuantCalib, PercentileTakesTheBinThatReachesTheShare) {
+  LayerStats s;
+  s.absmax = 10.0;
+  s.count = 100;
+  s.hist_max = 10.0;
+  s.hist.assign(kHistBins, 0);
+  s.hist[200] = 99;            // 99 % of the values in bin 200
+  s.hist[kHistBins - 1] = 1;   // the last 1 % at the top
+  const float p = choose_in_scale(s, CalibMethod::kPercentile, 99.0);
+  EXPECT_NEAR(p * 127.0f, 201 * 10.0 / kHistBins, 1e-4) << "bin 200 holds exactly 99 %: its upper edge";
+}
+
 TEST(QuantPlan, DefaultsAndOverrides) {
   ModelConfig cfg;
   ASSERT_TRUE(preset_config("tiny", &cfg));
