@@ -41,8 +41,12 @@ class ScriptedCamera final : public CameraSource {
   Status open() override { return Status::Ok(); }
   const ImageLayout& layout() const override { return layout_; }
   Status start() override { return Status::Ok(); }
-  FrameWait next_frame(uint64_t, CameraFrame* f, Status*) override {
+  FrameWait next_frame(uint64_t, CameraFrame* f, Status* err) override {
     if (ended_) return FrameWait::kEnd;
+    if (next_ >= error_after) {
+      if (err) *err = make_status(StatusCode::kIoError, "scripted camera error");
+      return FrameWait::kError;
+    }
     const uint64_t now = clock_->now_ns();
     if (next_ >= stall_after_ || now < t0_ + next_ * period_) return FrameWait::kTimeout;
     f->timestamp_ns = t0_ + next_ * period_;
@@ -58,6 +62,7 @@ class ScriptedCamera final : public CameraSource {
   void describe(char* b, size_t n) const override { std::snprintf(b, n, "scripted"); }
   int held_ = 0;
   bool ended_ = false;
+  uint64_t error_after = UINT64_MAX;  // frames delivered before every call is an error
 
  private:
   ImageLayout layout_;
@@ -116,6 +121,21 @@ TEST(FrameSync, StalledCameraIsInvalidAtTheDeadline) {
     EXPECT_LE(s.closed_ns - s.started_ns, 61 * kMs);
     r.sync.release(&s);
   }
+}
+
+// A camera that fails (kError) is left out at once: the set closes with the others, long
+// before the deadline, and says which camera failed.
+TEST(FrameSync, FailedCameraDoesNotHoldTheSetToTheDeadline) {
+  Rig3 r({0, 2, 4}, 10, opts(15, 200));
+  r.cams[1]->error_after = 1;
+  FrameSet s;
+  r.sync.collect(&s);
+  r.sync.release(&s);
+  r.sync.collect(&s);
+  EXPECT_EQ(s.failed, 2u);
+  EXPECT_EQ(s.valid, 5u);
+  EXPECT_LT(s.closed_ns - s.started_ns, 50 * kMs) << "waited for the failed camera";
+  r.sync.release(&s);
 }
 
 TEST(FrameSync, AllCamerasStalledReturnsAtTheDeadlineWithNoSet) {

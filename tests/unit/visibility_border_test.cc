@@ -168,3 +168,25 @@ TEST(VisibilityBorder, DroppedCameraEqualsACameraThatSeesNothing) {
 
 }  // namespace
 }  // namespace dtrt
+
+namespace dtrt {
+namespace {
+
+// K moved to another image size: columns by the width ratio, rows by the height ratio (the
+// shipped rigs keep the aspect ratio, where a mix-up of the two would not show).
+TEST(VisibilityBorder, IntrinsicsScaleRowsAndColumnsByTheirOwnRatio) {
+  const double K[9] = {1266.4, 0.5, 816.3, 0, 1266.4, 491.5, 0, 0, 1};
+  double out[9];
+  scale_intrinsics(K, 1600, 900, 704, 256, out);
+  const double sx = 704.0 / 1600.0, sy = 256.0 / 900.0;
+  EXPECT_DOUBLE_EQ(out[0], K[0] * sx);
+  EXPECT_DOUBLE_EQ(out[1], K[1] * sx);
+  EXPECT_DOUBLE_EQ(out[2], K[2] * sx);
+  EXPECT_DOUBLE_EQ(out[4], K[4] * sy);
+  EXPECT_DOUBLE_EQ(out[5], K[5] * sy);
+  EXPECT_EQ(out[6], 0.0);
+  EXPECT_EQ(out[8], 1.0);
+}
+
+}  // namespace
+}  // namespace dtrt
