@@ -9,7 +9,9 @@ build=${1:-build}
 vm="$build/vm"
 mkdir -p "$vm"
 [ -x "$build/bin/drivetok" ] || { echo "vimc: $build/bin/drivetok is not built"; exit 1; }
-ldd "$build/bin/drivetok" | grep -q libcamera ||
+# grep reads all of ldd's output: with -q it may exit first, ldd then dies of SIGPIPE and pipefail
+# fails the pipeline although libcamera is there (seen once in a full suite run).
+ldd "$build/bin/drivetok" | grep libcamera > /dev/null ||
   { echo "vimc: drivetok was built without libcamera (install libcamera-dev and rebuild)"; exit 1; }
 kdir=$(tools/vivid/vm_kernel.sh "$build") || { echo "vimc: no kernel"; exit 1; }
 abi=$(basename "$kdir"); abi=${abi#linux-}
