@@ -286,6 +286,12 @@ mutate: deps
 	@$(MAKE) --no-print-directory all
 	@/usr/bin/python3 tests/mutation/mutate.py --build $(BUILD) $(if $(MUTATE_ONLY),--only '$(MUTATE_ONLY)')
 
+# Line and branch coverage of runtime/ and host/ (gcov + gcovr): an instrumented build in
+# $(BUILD)/coverage, the unit tests and goldens on it, a per-file table and an HTML report.
+.PHONY: coverage
+coverage: deps
+	@tests/coverage/run.sh $(BUILD)
+
 test-aarch64: deps
 	@$(MAKE) --no-print-directory all
 	@$(MAKE) --no-print-directory CROSS=aarch64-linux-gnu- all
