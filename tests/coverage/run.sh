@@ -5,7 +5,7 @@
 # build, several minutes on 2 cores), runs the unit tests (every kernel set of this machine
 # and the scalar set), the golden runs against PyTorch (tokenize, full, 2 encoder layers,
 # the ecu encoder), dt-op against mmcv semantics and the tool and camera checks, then prints
-# the per-file table and writes BUILD/coverage/html/index.html and BUILD/coverage/summary.txt.
+# the per-file table and writes BUILD/coverage/html/index.html, BUILD/coverage/lines.txt and branches.txt.
 #   tests/coverage/run.sh [BUILD_DIR]
 set -uo pipefail
 build=${1:-build}
@@ -34,13 +34,12 @@ w=$(mktemp -d); trap 'rm -rf "$w"' EXIT
   run "$cov/bin/dt-run" --model "$w/i8.dtm" --inputs "$w/in.safetensors" --kernels scalar -o "$w/o.safetensors"
 [ $fail -eq 0 ] || echo "coverage: some runs failed: the figures below cover what ran"
 mkdir -p "$cov/html"
-gcovr --root . --object-directory "$cov/obj" --filter 'runtime/' --filter 'host/' --exclude-unreachable-branches \
-  --exclude-throw-branches --txt "$cov/summary.txt" --txt-metric branch --html-details "$cov/html/index.html" \
-  --print-summary > "$cov/gcovr.out" 2>&1 || { cat "$cov/gcovr.out"; exit 1; }
-gcovr --root . --object-directory "$cov/obj" --filter 'runtime/' --filter 'host/' --exclude-unreachable-branches \
-  --exclude-throw-branches --txt "$cov/lines.txt" > /dev/null 2>&1
+g=(gcovr --root . --object-directory "$cov/obj" --filter 'runtime/' --filter 'host/' --exclude-unreachable-branches
+   --exclude-throw-branches)
+"${g[@]}" --html-details "$cov/html/index.html" --print-summary > "$cov/gcovr.out" 2>&1 || { cat "$cov/gcovr.out"; exit 1; }
+"${g[@]}" --txt "$cov/lines.txt" && "${g[@]}" -b --txt "$cov/branches.txt" || exit 1
 echo "coverage: per file, lines ($cov/lines.txt):"; sed 's/^/  /' "$cov/lines.txt"
-echo "coverage: per file, branches ($cov/summary.txt):"; sed 's/^/  /' "$cov/summary.txt"
+echo "coverage: per file, branches ($cov/branches.txt):"; sed 's/^/  /' "$cov/branches.txt"
 tail -n 3 "$cov/gcovr.out"
 echo "coverage: HTML report $cov/html/index.html"
 exit $fail
