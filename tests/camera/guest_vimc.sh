@@ -15,13 +15,23 @@ mkdir -p /dev/shm /run && mount -t tmpfs shm /dev/shm && mount -t tmpfs run /run
 say() { echo "DTVIMC: $*"; }
 fail=0
 bad() { say "FAIL: $*"; fail=1; }
+# The host's per-run nonce (kernel command line dtnonce=…), echoed in the RESULT line so
+# that a log left by an earlier run can never pass.
+nonce=$(sed -n 's/.*dtnonce=\([0-9a-zA-Z]*\).*/\1/p' /proc/cmdline)
 finish() {
-  [ $fail -eq 0 ] && say "RESULT PASS" || say "RESULT FAIL"
+  [ $fail -eq 0 ] && say "RESULT PASS nonce=$nonce" || say "RESULT FAIL nonce=$nonce"
   sync
   poweroff -f
 }
 while read -r m; do insmod "/lib/modules/$m" 2>/dev/null || bad "insmod $m"; done < /etc/modules.load
-sleep 1
+# vimc registers its media graph when its component device binds: wait for the media node
+# (registered after every video and subdev node of the graph) and a capture node, polled
+# (10 s at most, for a driver that never binds) instead of a guessed sleep.
+i=0
+until { [ -e /dev/media0 ] && ls /dev | grep -q '^video'; } || [ $i -ge 100 ]; do
+  sleep 0.1; i=$((i + 1))
+done
+[ $i -lt 100 ] || bad "vimc's media and video nodes did not appear within 10 s"
 mkdir -p /run/udev/data
 for d in /sys/dev/char/*; do : > "/run/udev/data/c$(basename "$d")"; done
 say "media devices: $(ls /dev | grep -E '^(media|video|v4l-subdev)' | tr '\n' ' ')"
