@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "host/output_file.h"
 #include "runtime/core/parallel.h"
 
 namespace dtrt {
@@ -43,10 +44,12 @@ Cli::Cli(const char* tool, const char* about) : tool_(tool), app_(std::make_uniq
 Cli::~Cli() = default;
 
 CliOpt Cli::out(std::string* path, const char* what, const char* help) {
+  output_paths_.push_back(path);
   return CliOpt(app_->add_option("-o,--out", *path, help)->type_name(what));
 }
 
 CliOpt Cli::model(std::string* path, const char* help) {
+  input_paths_.push_back(path);
   return CliOpt(app_->add_option("--model", *path, help)->type_name("FILE.dtm"));
 }
 
@@ -54,10 +57,12 @@ CliOpt Cli::rig(std::string* path, bool needed, const char* help) {
   CLI::Option* o = app_->add_option("--rig", *path, help)->type_name("FILE.json");
   if (!path->empty()) o->default_str(*path);
   if (needed) rig_ = path;
+  input_paths_.push_back(path);
   return CliOpt(o);
 }
 
 CliOpt Cli::inputs(std::string* path, const char* help) {
+  input_paths_.push_back(path);
   return CliOpt(app_->add_option("--inputs", *path, help)->type_name("FILE.safetensors"));
 }
 
@@ -75,6 +80,7 @@ CliOpt Cli::kernel_set(const char* names, std::string* name, const char* help) {
 }
 
 CliOpt Cli::json(std::string* path, const char* help) {
+  output_paths_.push_back(path);
   return CliOpt(app_->add_option("--json", *path, help)->type_name("FILE.json"));
 }
 
@@ -114,7 +120,44 @@ CliOpt Cli::choice(const char* names, std::string* out, std::initializer_list<co
 }
 
 CliOpt Cli::positional(const char* name, std::string* out, const char* help) {
+  input_paths_.push_back(out);
   return CliOpt(app_->add_option(name, *out, help));
+}
+
+CliOpt Cli::input_file(const char* names, std::string* path, const char* what, const char* help) {
+  input_paths_.push_back(path);
+  return text(names, path, what, help);
+}
+
+CliOpt Cli::input_files(const char* names, std::vector<std::string>* paths, const char* what, const char* help) {
+  input_lists_.push_back(paths);
+  return texts(names, paths, what, help);
+}
+
+CliOpt Cli::input_list(const char* names, std::vector<std::string>* paths, const char* what, const char* help) {
+  input_lists_.push_back(paths);
+  return list(names, paths, what, help);
+}
+
+CliOpt Cli::output_file(const char* names, std::string* path, const char* what, const char* help) {
+  output_paths_.push_back(path);
+  return text(names, path, what, help);
+}
+
+int Cli::refuse_overwritten_inputs() const {
+  std::vector<std::string> inputs;
+  for (const std::string* p : input_paths_) inputs.push_back(*p);
+  for (const std::vector<std::string>* l : input_lists_) inputs.insert(inputs.end(), l->begin(), l->end());
+  for (size_t i = 0; i < output_paths_.size(); ++i) {
+    std::vector<std::string> others = inputs;  // the inputs, and the outputs before this one
+    for (size_t j = 0; j < i; ++j) others.push_back(*output_paths_[j]);
+    const Status st = refuse_output_over_inputs(*output_paths_[i], others);
+    if (!st.ok()) {
+      std::fprintf(stderr, "%s: %s\n", tool_.c_str(), st.message);
+      return kExitUsage;
+    }
+  }
+  return kCliContinue;
 }
 
 CliOpt Cli::size(const char* names, uint32_t* w, uint32_t* h, uint32_t min_w, uint32_t min_h, uint32_t max,
@@ -162,6 +205,7 @@ int Cli::parse(int argc, char** argv) {
     return kExitUsage;
   }
   if (rig_ && rig_->empty()) return no_rig();
+  if (const int rc = refuse_overwritten_inputs(); rc != kCliContinue) return rc;
   if (rest_) *rest_ = app_->remaining();
   return kCliContinue;
 }

@@ -80,7 +80,16 @@ class Cli {
   CliOpt list(const char* names, std::vector<std::string>* out, const char* what, const char* help);   // A,B,C or repeated
   CliOpt flag(const char* names, bool* out, const char* help);
   CliOpt choice(const char* names, std::string* out, std::initializer_list<const char*> allowed, const char* help);
-  CliOpt positional(const char* name, std::string* out, const char* help);
+  CliOpt positional(const char* name, std::string* out, const char* help);  // an input file
+  // A text option that names a file the tool reads (inputs) or writes (outputs). parse()
+  // refuses an output that is the same file as an input (host/output_file.h
+  // refuse_output_over_inputs) or as another output: kExitUsage, before any work. The shared
+  // flags have their role already: -o/--out and --json write, --model, --rig, --inputs and
+  // positionals read.
+  CliOpt input_file(const char* names, std::string* path, const char* what, const char* help);
+  CliOpt input_files(const char* names, std::vector<std::string>* paths, const char* what, const char* help);
+  CliOpt input_list(const char* names, std::vector<std::string>* paths, const char* what, const char* help);  // A,B,C
+  CliOpt output_file(const char* names, std::string* path, const char* what, const char* help);
   // An integer or real option in [lo, hi] (the destination's type decides which).
   template <class T>
   CliOpt number(const char* names, T* out, T lo, T hi, const char* help) {
@@ -121,6 +130,9 @@ class Cli {
   std::unique_ptr<CLI::App> app_;
   std::vector<std::string>* rest_ = nullptr;
   std::string* rig_ = nullptr;  // checked by parse() when needed
+  std::vector<const std::string*> input_paths_, output_paths_;
+  std::vector<const std::vector<std::string>*> input_lists_;
+  int refuse_overwritten_inputs() const;  // kCliContinue or kExitUsage
 };
 
 // "dt-quant 0.1.0 (DriveTok-RT, git 1a2b3c4d5e6f)\nkernel sets ...": what --version prints.

@@ -1,7 +1,10 @@
 #include "host/model_writer.h"
 
 #include <cstring>
-#include <fstream>
+#include <new>
+
+#include "host/output_file.h"
+#include "host/regular_file.h"
 
 namespace dtrt {
 
@@ -71,25 +74,21 @@ Status serialize_model(const ModelConfig& cfg, const std::vector<ModelTensor>& t
 Status write_model_file(const std::string& path, const ModelConfig& cfg, const std::vector<ModelTensor>& tensors) {
   std::vector<uint8_t> bytes;
   DTRT_RETURN_IF_ERROR(serialize_model(cfg, tensors, &bytes));
-  std::ofstream f(path, std::ios::binary);
-  f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
-  if (!f) return make_status(StatusCode::kIoError, "cannot write '%s'", path.c_str());
-  return Status::Ok();
+  return write_whole_file(path, bytes.data(), bytes.size());
 }
 
 Status read_file_aligned(const std::string& path, AlignedBytes* out) {
-  std::ifstream f(path, std::ios::binary | std::ios::ate);
-  if (!f) return make_status(StatusCode::kIoError, "cannot open '%s'", path.c_str());
-  const std::streamoff n = f.tellg();
-  if (n < 0) return make_status(StatusCode::kIoError, "cannot size '%s'", path.c_str());
-  out->size = static_cast<size_t>(n);
-  out->storage.assign(out->size + 64, 0);
-  const uintptr_t base = reinterpret_cast<uintptr_t>(out->storage.data());
-  out->data = out->storage.data() + ((64 - base % 64) % 64);
-  f.seekg(0);
-  f.read(reinterpret_cast<char*>(out->data), n);
-  if (!f) return make_status(StatusCode::kIoError, "cannot read '%s'", path.c_str());
-  return Status::Ok();
+  try {
+    return read_regular_file_into(path, UINT64_MAX, "model file", [out](size_t n) {
+      out->size = n;
+      out->storage.assign(n + 64, 0);
+      const uintptr_t base = reinterpret_cast<uintptr_t>(out->storage.data());
+      out->data = out->storage.data() + ((64 - base % 64) % 64);
+      return static_cast<void*>(out->data);
+    });
+  } catch (const std::bad_alloc&) {
+    return make_status(StatusCode::kIoError, "cannot read '%s': out of memory", path.c_str());
+  }
 }
 
 }  // namespace dtrt

@@ -7,6 +7,7 @@
 #include <exception>
 
 #include "host/json.h"
+#include "host/regular_file.h"
 
 namespace dtrt {
 
@@ -177,24 +178,9 @@ Status load_rig_file(const std::string& path, Rig* out) {
   if (!out) return make_status(StatusCode::kInvalidArgument, "load_rig_file: null output");
   try {
     const std::string p = json_printable(path, 96);
-    FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) return make_status(StatusCode::kIoError, "rig file %s: %s", p.c_str(), std::strerror(errno));
     std::string text;
-    char buf[4096];
-    size_t got;
-    bool too_big = false;
-    while ((got = std::fread(buf, 1, sizeof buf, f)) > 0) {
-      text.append(buf, got);
-      if (text.size() > kMaxRigFileBytes) {
-        too_big = true;
-        break;
-      }
-    }
-    bool read_err = std::ferror(f) != 0;
-    std::fclose(f);
-    if (read_err) return make_status(StatusCode::kIoError, "rig file %s: read error", p.c_str());
-    if (too_big)
-      return make_status(StatusCode::kBadRig, "%s: larger than %zu bytes", p.c_str(), kMaxRigFileBytes);
+    // A rig is small: a larger file is not one (and is not read whole).
+    DTRT_RETURN_IF_ERROR(read_regular_file(path, &text, kMaxRigFileBytes, "rig file"));
     std::string err;
     if (!parse_rig_text(text, out, &err))
       return make_status(StatusCode::kBadRig, "%s: %s", p.c_str(), err.c_str());

@@ -11,6 +11,8 @@
 #include <utility>
 
 #include "host/json.h"
+#include "host/output_file.h"
+#include "host/regular_file.h"
 
 namespace dtrt {
 
@@ -54,28 +56,9 @@ std::string shape_text(const std::vector<int64_t>& shape) {
 
 #define ST_ERR(code, ...) make_status(code, "safetensors: " __VA_ARGS__)
 
+// Through host/regular_file.h: a directory, FIFO or device is refused, the size is fstat's.
 Status read_whole_file(const std::string& path, std::vector<uint8_t>* out) {
-  struct stat sb;
-  if (::stat(path.c_str(), &sb) != 0)
-    return ST_ERR(StatusCode::kIoError, "cannot open %s: %s", json_printable(path, 120).c_str(),
-                  std::strerror(errno));
-  if (!S_ISREG(sb.st_mode))
-    return ST_ERR(StatusCode::kIoError, "%s is not a regular file", json_printable(path, 120).c_str());
-  FILE* f = std::fopen(path.c_str(), "rb");
-  if (!f)
-    return ST_ERR(StatusCode::kIoError, "cannot open %s: %s", json_printable(path, 120).c_str(),
-                  std::strerror(errno));
-  std::vector<uint8_t> bytes(static_cast<size_t>(sb.st_size));
-  size_t got = bytes.empty() ? 0 : std::fread(bytes.data(), 1, bytes.size(), f);
-  bool err = std::ferror(f) != 0;
-  // A file that grew since stat: read what we planned to and ignore the rest is wrong,
-  // so check that we are at EOF.
-  bool more = std::fgetc(f) != EOF;
-  std::fclose(f);
-  if (err || got != bytes.size() || more)
-    return ST_ERR(StatusCode::kIoError, "short or changing read of %s", json_printable(path, 120).c_str());
-  *out = std::move(bytes);
-  return Status::Ok();
+  return read_regular_file(path, out, UINT64_MAX, "safetensors file");
 }
 
 }  // namespace
@@ -395,15 +378,7 @@ Status SafetensorsWriter::serialize(std::vector<uint8_t>* out) const {
 Status SafetensorsWriter::write(const std::string& path) const {
   std::vector<uint8_t> bytes;
   DTRT_RETURN_IF_ERROR(serialize(&bytes));
-  FILE* f = std::fopen(path.c_str(), "wb");
-  if (!f)
-    return ST_ERR(StatusCode::kIoError, "cannot create %s: %s", json_printable(path, 120).c_str(),
-                  std::strerror(errno));
-  size_t put = bytes.empty() ? 0 : std::fwrite(bytes.data(), 1, bytes.size(), f);
-  bool ok = put == bytes.size();
-  if (std::fclose(f) != 0) ok = false;
-  if (!ok) return ST_ERR(StatusCode::kIoError, "writing %s failed", json_printable(path, 120).c_str());
-  return Status::Ok();
+  return write_whole_file(path, bytes.data(), bytes.size());
 }
 
 }  // namespace dtrt

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <exception>
 
+#include "host/output_file.h"
 #include "host/synthetic_scene.h"
 #include "host/synthetic_scene_impl.h"
 
@@ -480,13 +481,10 @@ Status write_ppm_tiled(const std::string& path, const float* frames, uint32_t n_
             pix[((y0 + v) * W + x0 + u) * 3 + static_cast<size_t>(ch)] =
                 to_byte(img[static_cast<size_t>(ch) * plane + static_cast<size_t>(v) * img_w + u], ch);
     }
-    FILE* f = std::fopen(path.c_str(), "wb");
-    if (!f) return make_status(StatusCode::kIoError, "cannot create %s: %s", path.c_str(), std::strerror(errno));
-    bool ok = std::fprintf(f, "P6\n%zu %zu\n255\n", W, H) > 0;
-    ok = ok && std::fwrite(pix.data(), 1, pix.size(), f) == pix.size();
-    if (std::fclose(f) != 0) ok = false;
-    if (!ok) return make_status(StatusCode::kIoError, "writing %s failed", path.c_str());
-    return Status::Ok();
+    const std::string header = "P6\n" + std::to_string(W) + " " + std::to_string(H) + "\n255\n";
+    return write_whole_file(path, [&](int fd) {
+      return write_all_fd(fd, header.data(), header.size()) && write_all_fd(fd, pix.data(), pix.size());
+    });
   } catch (const std::exception& e) {
     return make_status(StatusCode::kInternal, "write_ppm: %s", e.what());
   }

@@ -13,6 +13,7 @@
 #include "host/host_runtime.h"
 #include "host/json.h"
 #include "host/output_file.h"
+#include "host/regular_file.h"
 #include "host/rig_file.h"
 #include "host/safetensors.h"
 #include "runtime/graph/pipeline.h"
@@ -102,11 +103,8 @@ std::string stem(const std::string& p) {
 
 // The "rows" array of a JSON file made by tools/train/evaluate.py, as text (one object each).
 Status read_rows(const std::string& path, std::vector<std::string>* rows) {
-  std::ifstream f(path);
-  if (!f) return make_status(StatusCode::kIoError, "cannot read %s", path.c_str());
-  std::stringstream ss;
-  ss << f.rdbuf();
-  const std::string t = ss.str();
+  std::string t;
+  DTRT_RETURN_IF_ERROR(read_regular_file(path, &t));
   const size_t a = t.find("\"rows\"");
   size_t i = a == std::string::npos ? a : t.find('[', a);
   if (i == std::string::npos) return make_status(StatusCode::kInvalidArgument, "%s: no \"rows\" array", path.c_str());

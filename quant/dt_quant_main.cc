@@ -55,7 +55,7 @@ int parse_args(int argc, char** argv, Args* a) {
   Cli cli("dt-quant", "A safetensors checkpoint to a runtime model file (.dtm) in fp32, bf16 or int8.");
   cli.choice("--precision", &a->precision, {"fp32", "bf16", "int8"}, "precision of the Linear weights");
   cli.number("--calib", &a->calib_n, 1, 10000, "int8: synthetic calibration frames");
-  cli.list("--inputs", &a->calib_files, "A,B,...", "int8: calibrate on these input frame sets instead");
+  cli.input_list("--inputs", &a->calib_files, "A,B,...", "int8: calibrate on these input frame sets instead");
   cli.choice("--calib-method", &a->method_name, {"minmax", "percentile", "mse"}, "int8 activation scale rule");
   cli.number("--percentile", &a->percentile, 50.0, 100.0, "percentile of --calib-method percentile");
   cli.number("--calib-seed", &a->calib_seed, uint64_t{0}, UINT64_MAX, "seed of the first synthetic frame");
@@ -63,7 +63,7 @@ int parse_args(int argc, char** argv, Args* a) {
   cli.rig(&a->rig_path, false, "rig the calibration frames are rendered for");
   cli.threads(&a->threads);
   cli.choice("--preset", &a->preset, {"tiny", "ecu", "paper"}, "preset of the checkpoint (default: its metadata)");
-  cli.text("--map", &a->map_path, "FILE|NAME", "tensor name map (a file, or shipped: drivetok, dinov3-hf, timm-vit)");
+  cli.input_file("--map", &a->map_path, "FILE|NAME", "tensor name map (a file, or shipped: drivetok, dinov3-hf, timm-vit)");
   cli.flag("--no-decoder", &a->no_decoder, "leave the decoder's weights out (a tokenizer-only model)");
   const CliOpt stress = cli.number("--stress-outliers", &a->stress_seed, uint64_t{0}, UINT64_MAX,
                                    "first apply the exact outlier transform with this seed (quant/outliers.h)");

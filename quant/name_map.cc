@@ -1,10 +1,13 @@
 #include "quant/name_map.h"
 
 #include <fnmatch.h>
+#include <unistd.h>
 
 #include <cctype>
 #include <fstream>
 #include <sstream>
+
+#include "host/regular_file.h"
 
 namespace dtrt {
 
@@ -201,11 +204,11 @@ std::string shipped_map_names() {
 }
 
 Status load_name_map(const std::string& file_or_name, NameMap* out) {
-  std::ifstream f(file_or_name);
-  if (f) {
-    std::stringstream ss;
-    ss << f.rdbuf();
-    return parse_name_map(ss.str(), "map file " + file_or_name, out);
+  // A path that exists is a map file (and must be a readable regular file); else a shipped map's name.
+  if (::access(file_or_name.c_str(), F_OK) == 0) {
+    std::string text;
+    DTRT_RETURN_IF_ERROR(read_regular_file(file_or_name, &text));
+    return parse_name_map(text, "map file " + file_or_name, out);
   }
   if (const char* text = shipped_map_text(file_or_name))
     return parse_name_map(text, "map '" + file_or_name + "'", out);

@@ -184,12 +184,12 @@ struct Args {
 
 int parse_args(int argc, char** argv, Args* a) {
   Cli cli("dt-accuracy", "How much a quantised model trades: per stage and per layer against the fp32 model.");
-  cli.text("--ref", &a->ref_path, "FP32.dtm", "the fp32 reference model").required();
+  cli.input_file("--ref", &a->ref_path, "FP32.dtm", "the fp32 reference model").required();
   cli.model(&a->model_path, "the quantised model").required();
   cli.rig(&a->rig_path);
   cli.number("--frames", &a->n_frames, 1, 100000, "synthetic frames");
   cli.number("--frame-seed", &a->frame_seed, uint64_t{0}, UINT64_MAX, "seed of the first synthetic frame");
-  cli.list("--inputs", &a->frame_files, "A,B,...", "input frame sets instead of synthetic frames");
+  cli.input_list("--inputs", &a->frame_files, "A,B,...", "input frame sets instead of synthetic frames");
   cli.number("--min-cosine", &a->min_cos, -1.0, 1.0, "pass: scene-token cosine at least this");
   cli.number("--min-sqnr", &a->min_sqnr, -1000.0, 1000.0, "pass: scene-token SQNR (dB) at least this");
   cli.number("--max-abs-err", &a->max_abs, -1.0, 1e30, "pass: scene-token max |error| at most this (-1: no limit)");
@@ -217,9 +217,9 @@ int parse_task_args(int argc, char** argv, TaskEvalArgs* a) {
   a->rig_path = default_rig_path();
   cli.flag("--tasks", &tasks, "task metrics mode").required();
   cli.text("--data", &a->data, "DIR", "dt-synth directory with heldout/ and train/").required();
-  cli.texts("--model", &a->models, "MODEL.dtm", "runtime model file (.dtm) to evaluate (repeatable)");
+  cli.input_files("--model", &a->models, "MODEL.dtm", "runtime model file (.dtm) to evaluate (repeatable)");
   cli.texts("--name", &a->names, "NAME", "row name of each --model, in order (default: the file name)");
-  cli.texts("--rows", &a->rows_files, "ROWS.json", "JSON with extra \"rows\" (tools/train/evaluate.py), repeatable");
+  cli.input_files("--rows", &a->rows_files, "ROWS.json", "JSON with extra \"rows\" (tools/train/evaluate.py), repeatable");
   cli.number("--scenes", &a->scenes, size_t{0}, size_t{1} << 30, "held-out samples to use (0: all)");
   cli.number("--baseline-scenes", &a->baseline_scenes, size_t{0}, size_t{1} << 30,
              "training samples for the baselines (0: none)");

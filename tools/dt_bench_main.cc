@@ -28,6 +28,7 @@
 #include "host/cli.h"
 #include "host/json.h"
 #include "host/output_file.h"
+#include "host/regular_file.h"
 #include "host/rig_file.h"
 #include "host/synthetic_scene.h"
 #include "host/seeded_init.h"
@@ -163,12 +164,11 @@ void node_hook(void* ctx, int node, bool end) {
 // The PyTorch peer's figures (tools/bench_peer.py's JSON); empty when it cannot be read.
 std::map<std::string, double> read_peer(const std::string& path) {
   std::map<std::string, double> m;
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
+  std::string text;
+  const Status st = read_regular_file(path, &text);
   JsonValue v;
-  std::string err;
-  if (!parse_json(ss.str(), &v, &err) || !v.is_object()) {
+  std::string err = st.ok() ? "" : st.message;
+  if (!st.ok() || !parse_json(text, &v, &err) || !v.is_object()) {
     std::fprintf(stderr, "dt-bench: --peer-json %s: %s\n", path.c_str(), err.empty() ? "not a JSON object" : err.c_str());
     return m;
   }
@@ -195,7 +195,7 @@ int main(int argc, char** argv) {
   cli.threads(&threads);
   cli.number("--frames", &frames, 1, 100000, "timed frames (after one warm-up)");
   cli.kernels(&kernels);
-  cli.text("--peer-json", &peer_path, "PEER.json", "the PyTorch reference's times (tools/bench_peer.py)");
+  cli.input_file("--peer-json", &peer_path, "PEER.json", "the PyTorch reference's times (tools/bench_peer.py)");
   cli.json(&json_path);
   if (const int rc = cli.parse(argc, argv); rc != kCliContinue) return rc;
   if (!kern::select_kernels(kernels.c_str())) {

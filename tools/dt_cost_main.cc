@@ -29,6 +29,7 @@
 #include "host/host_runtime.h"
 #include "host/json.h"
 #include "host/output_file.h"
+#include "host/regular_file.h"
 #include "host/rig_file.h"
 #include "host/synthetic_scene.h"
 #include "runtime/geometry/geometry.h"
@@ -121,11 +122,11 @@ void add_attention_and_sampling(const Tokenizer& tok, const Rig& rig, Counter* c
 
 bool read_bench(const std::string& path, std::map<std::string, StageCost>* stages, double* int8_gops,
                 double* fp32_gflops, std::string* why) {
-  std::ifstream f(path);
-  std::stringstream ss;
-  ss << f.rdbuf();
+  std::string text;
+  const Status read = read_regular_file(path, &text);
+  if (!read.ok()) return *why = read.message, false;
   JsonValue j;
-  if (!f || !parse_json(ss.str(), &j, why)) return *why = path + ": " + *why, false;
+  if (!parse_json(text, &j, why)) return *why = path + ": " + *why, false;
   const JsonValue* peak = j.get("peak");
   const JsonValue* st = j.get("stages");
   const JsonValue* vnni = peak ? peak->get("vnni_gops") : nullptr;
@@ -152,7 +153,7 @@ int main(int argc, char** argv) {
   double fp32_mpc = kProfiles[0].fp32_macs_per_cycle, dram_gbs = kProfiles[0].dram_gbs;
   cli.model(&model_path).required();
   cli.rig(&rig_path);
-  cli.text("--bench", &bench_path, "BENCH.json", "dt-bench --json of the same model here: per-stage ECU estimates");
+  cli.input_file("--bench", &bench_path, "BENCH.json", "dt-bench --json of the same model here: per-stage ECU estimates");
   cli.choice("--ecu", &ecu, {"orin", "rcar-v4h"}, "the ECU's core profile");
   const CliOpt o_cores = cli.number("--cores", &cores, 1, 4096, "cores (default: the --ecu profile's; orin's shown)");
   const CliOpt o_ghz = cli.number("--ghz", &ghz, 0.01, 100.0, "clock in GHz (default: the profile's)");

@@ -101,7 +101,7 @@ int main(int argc, char** argv) {
   cli.rig(&rig_path);
   cli.number("--frames", &frames, 1, 64, "synthetic frame sets in the test feed");
   cli.out(&out_path, "CONFIG.h", "the generated header").required();
-  cli.text("--frames-out", &feed_path, "FEED.rgb", "the test feed, 8-bit RGB24 frames").required();
+  cli.output_file("--frames-out", &feed_path, "FEED.rgb", "the test feed, 8-bit RGB24 frames").required();
   if (const int rc = cli.parse(argc, argv); rc != kCliContinue) return rc;
   HostModel model;
   Status s = load_model(model_path, &model);

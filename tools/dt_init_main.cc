@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
   cli.choice("--preset", &preset, {"tiny", "ecu", "paper"}, "model preset");
   cli.number("--seed", &seed, uint64_t{0}, UINT64_MAX, "seed of the weights");
   const CliOpt out = cli.out(&weights, "W.safetensors", "write the seeded weights (safetensors, config in the metadata)");
-  const CliOpt in = cli.text("--inputs-out", &inputs, "IN.safetensors", "write a synthetic input frame set ('images')");
+  const CliOpt in = cli.output_file("--inputs-out", &inputs, "IN.safetensors", "write a synthetic input frame set ('images')");
   cli.rig(&rig_path, false, "rig the input frames are rendered for");
   cli.number("--frame-seed", &frame_seed, uint64_t{0}, UINT64_MAX, "seed of the synthetic scene");
   std::vector<std::string> sets;

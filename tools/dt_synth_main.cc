@@ -20,6 +20,7 @@
 
 #include "host/cli.h"
 #include "host/parse_number.h"
+#include "host/regular_file.h"
 #include "host/rig_file.h"
 #include "host/synthetic_truth.h"
 #include "runtime/core/config.h"
@@ -101,9 +102,11 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "dt-synth: %s\n", st.message);
     return kExitError;
   }
-  std::ifstream rf(rig_path);
-  std::stringstream rig_text;
-  rig_text << rf.rdbuf();
+  std::string rig_text;  // copied into every sample's metadata
+  if (!(st = read_regular_file(rig_path, &rig_text, UINT64_MAX, "rig file")).ok()) {
+    std::fprintf(stderr, "dt-synth: %s\n", st.message);
+    return kExitError;
+  }
 
   std::vector<Job> jobs;
   for (const char* sp : {"train", "heldout"}) {
@@ -130,7 +133,7 @@ int main(int argc, char** argv) {
     for (size_t i = next++; i < jobs.size() && !failed; i = next++) {
       SampleSpec spec = base;
       spec.seed = jobs[i].seed, spec.frame = jobs[i].frame;
-      const Status s = write_synthetic_sample(rig, rig_text.str(), spec, jobs[i].path);
+      const Status s = write_synthetic_sample(rig, rig_text, spec, jobs[i].path);
       if (!s.ok()) {
         std::lock_guard<std::mutex> lock(mu);
         if (!failed.exchange(true)) first_error = jobs[i].path + ": " + s.message;

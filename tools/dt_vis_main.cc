@@ -217,7 +217,7 @@ int parse_args(int argc, char** argv, Args* a) {
   cli.rig(&a->rig_path);
   const CliOpt p = cli.choice("--preset", &a->preset, {"tiny", "ecu", "paper"}, "a preset's config (for --mask)");
   const CliOpt m = cli.model(&a->model_path, "the model (config and weights)");
-  const CliOpt k = cli.text("--mask", &a->mask_path, "MASK.png", "write the BEV visibility mask");
+  const CliOpt k = cli.output_file("--mask", &a->mask_path, "MASK.png", "write the BEV visibility mask");
   cli.flag("--cells", &a->cells, "the mask per BEV cell instead of per scene token");
   cli.number("--scale", &a->scale, 0, 64, "pixels per mask cell (0: about 512 px wide)");
   const CliOpt in = cli.inputs(&a->in_path, "run full mode on this input frame set");

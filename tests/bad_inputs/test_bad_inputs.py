@@ -45,6 +45,60 @@ def expect_error(name, args, pattern):
     check(name, ok, f"exit {rc}: {msg}")
 
 
+def skip(name, why):
+    print(f"SKIP {name}: {why}")  # shown, never counted as passed
+
+
+def file_bytes(path):
+    return open(path, "rb").read()
+
+
+def output_checks(work, w, m):
+    """host/output_file.h: an output is never an input, and a failed write keeps the old file."""
+    before = file_bytes(w)
+    expect_error("dt-quant: -o is the input checkpoint",
+                 [f"{BUILD}/bin/dt-quant", "--precision", "fp32", w, "-o", w], r"output .* is the input")
+    os.link(w, f"{work}/w_link.safetensors")
+    expect_error("dt-quant: -o is a hard link of the input",
+                 [f"{BUILD}/bin/dt-quant", "--precision", "fp32", w, "-o", f"{work}/w_link.safetensors"],
+                 r"is the input")
+    check("the checkpoint is untouched", file_bytes(w) == before)
+    expect_error("dt-run: -o is the model", [f"{BUILD}/bin/dt-run", "--model", m, "--inputs", w, "-o", m],
+                 r"output .* is the input")
+    expect_error("dt-accuracy: --json is the reference model",
+                 [f"{BUILD}/bin/dt-accuracy", "--model", m, "--ref", m, "--json", m], r"is the input")
+    expect_error("dt-inspect: a directory as the model", [f"{BUILD}/bin/dt-inspect", "--model", work],
+                 r"not a regular file \(a directory\)")
+    expect_error("dt-quant: a directory as the checkpoint",
+                 [f"{BUILD}/bin/dt-quant", "--precision", "fp32", work, "-o", f"{work}/x.dtm"], r"not a regular file")
+    fifo = f"{work}/fifo"
+    os.mkfifo(fifo)
+    expect_error("dt-inspect: a FIFO as the model (no hang)", [f"{BUILD}/bin/dt-inspect", "--model", fifo],
+                 r"not a regular file \(a pipe\)")
+    full_disk_check(work, w)
+
+
+def full_disk_check(work, w):
+    """A model bigger than a 64 KB tmpfs written over a small file there: the old file stays
+    whole and no temporary file is left. Mounting needs root: otherwise SKIP."""
+    mnt = f"{work}/full"
+    os.makedirs(mnt)
+    name = "dt-quant on a full disk keeps the old file"
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", mnt],
+                                           capture_output=True).returncode != 0:
+        skip(name, "mounting a 64 KB tmpfs needs root")
+        return
+    try:
+        old = b"a small model file that must survive\n" * 100
+        open(f"{mnt}/m.dtm", "wb").write(old)
+        expect_error(name + " (error)", [f"{BUILD}/bin/dt-quant", "--precision", "fp32", w, "-o", f"{mnt}/m.dtm"],
+                     r"cannot write '.*m\.dtm': No space left on device")
+        check(name + " (old file intact)", file_bytes(f"{mnt}/m.dtm") == old)
+        check(name + " (no temporary file left)", os.listdir(mnt) == ["m.dtm"], str(os.listdir(mnt)))
+    finally:
+        subprocess.run(["umount", mnt])
+
+
 def main():
     work = tempfile.mkdtemp(prefix="dt-bad-")
     try:
@@ -130,6 +184,7 @@ def main():
         os.makedirs(f"{work}/d/heldout")
         open(f"{work}/d/heldout/a.safetensors", "wb").write(open(w, "rb").read())
         expect_error("dt-accuracy --tasks: not a sample", [f"{BUILD}/bin/dt-accuracy", "--tasks", "--data", f"{work}/d", "--model", m], r"images")
+        output_checks(work, w, m)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("bad-inputs")

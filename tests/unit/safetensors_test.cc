@@ -257,9 +257,11 @@ TEST(Safetensors, OpenErrors) {
   SafetensorsFile f;
   Status st = f.open("/nonexistent/dir/x.safetensors");
   EXPECT_EQ(st.code, StatusCode::kIoError);
-  EXPECT_NE(std::string(st.message).find("cannot open"), std::string::npos) << st.message;
+  EXPECT_NE(std::string(st.message).find("cannot read safetensors file '/nonexistent/dir/x.safetensors': No such file"),
+            std::string::npos) << st.message;
   st = f.open("/");
   EXPECT_EQ(st.code, StatusCode::kIoError);
+  EXPECT_NE(std::string(st.message).find("not a regular file (a directory)"), std::string::npos) << st.message;
 }
 
 TEST(Safetensors, WriterErrors) {
