@@ -190,6 +190,12 @@ Status load_rig_file(const std::string& path, Rig* out) {
   }
 }
 
+Status check_rig_for_model(const Rig& rig, const ModelConfig& cfg) {
+  if (rig.n_cams == cfg.n_cams) return Status::Ok();
+  return make_status(StatusCode::kBadRig, "rig '%s' has %u cameras, the %s model has %u: give a rig with one camera "
+                     "per model input", json_printable(rig.name, 48).c_str(), rig.n_cams, cfg.preset, cfg.n_cams);
+}
+
 namespace {
 std::string numbers(const double* v, int n) {
   std::string s = "[";

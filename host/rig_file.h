@@ -8,6 +8,7 @@
 #pragma once
 #include <string>
 
+#include "runtime/core/config.h"
 #include "runtime/core/status.h"
 #include "runtime/geometry/rig.h"
 
@@ -20,6 +21,12 @@ Status parse_rig_json(const std::string& text, Rig* out);
 
 // Reads `path` and parses it; messages are prefixed with the path.
 Status load_rig_file(const std::string& path, Rig* out);
+
+// kBadRig unless the rig has one camera per camera input of the model: every host buffer
+// of frames is sized by the model's n_cams, and rendering or reading a rig's cameras into it
+// must not run past it (a 7-camera rig for a 6-camera model overflowed dt-quant's
+// calibration frames). Tools check this right after loading both.
+Status check_rig_for_model(const Rig& rig, const ModelConfig& cfg);
 
 // The rig as JSON text in the same format (numbers in shortest round-trip form, so
 // parse_rig_json(rig_to_json(r)) reproduces r exactly).

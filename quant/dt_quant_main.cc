@@ -123,6 +123,7 @@ Status calibration_stats(const Args& a, const ModelConfig& cfg, const std::map<s
     return make_status(StatusCode::kInvalidArgument, "int8 calibration needs --rig FILE.json (no installed rigs were found)");
   Rig rig;
   DTRT_RETURN_IF_ERROR(load_rig_file(a.rig_path, &rig));
+  DTRT_RETURN_IF_ERROR(check_rig_for_model(rig, cfg));
   std::vector<std::vector<float>> frames;
   if (!a.calib_files.empty()) DTRT_RETURN_IF_ERROR(load_frames(a.calib_files, cfg, &frames));
   else DTRT_RETURN_IF_ERROR(synthetic_frames(rig, cfg, a.calib_seed, a.calib_n, &frames));

@@ -8,6 +8,7 @@
 #include <memory>
 #include <mutex>
 
+#include "host/rig_file.h"
 #include "host/synthetic_scene.h"
 #include "host/safetensors.h"
 #include "runtime/graph/decoder_weights.h"
@@ -276,6 +277,7 @@ Status quantize_tensors(const std::vector<ModelTensor>& fp32, const std::map<std
 Status synthetic_frames(const Rig& rig, const ModelConfig& cfg, uint64_t seed0, int n,
                         std::vector<std::vector<float>>* out) {
   out->clear();
+  DTRT_RETURN_IF_ERROR(check_rig_for_model(rig, cfg));  // the frames are sized for the model
   for (int i = 0; i < n; ++i) {
     std::vector<float> f(static_cast<size_t>(cfg.n_cams) * 3 * cfg.img_h * cfg.img_w);
     DTRT_RETURN_IF_ERROR(render_synthetic_frames(rig, cfg.img_h, cfg.img_w, seed0 + static_cast<uint64_t>(i), f.data()));

@@ -131,6 +131,19 @@ std::vector<ModelTensor> model_tensors(const ModelFile& m) {
   return out;
 }
 
+// The reference must be the fp32 model: the per-layer probe runs its Linears in fp32 (an
+// int8 or bf16 --ref has no fp32 weights to run: it crashed on a null weight pointer).
+Status check_fp32_reference(const ModelFile& ref, const std::string& path) {
+  for (uint32_t i = 0; i < ref.n_tensors; ++i) {
+    const DtmTensor& t = ref.table[i];
+    if (static_cast<DType>(t.dtype) != DType::kF32)
+      return make_status(StatusCode::kInvalidArgument,
+                         "--ref %s is not an fp32 model (tensor '%s' is %s): give the fp32 model as --ref", path.c_str(),
+                         t.name, dtype_name(static_cast<DType>(t.dtype)));
+  }
+  return Status::Ok();
+}
+
 struct RunResult {
   std::vector<std::string> names;
   std::vector<std::vector<float>> stages;  // per frame × stage, concatenated per stage
@@ -245,13 +258,14 @@ int main(int argc, char** argv) {
   const int64_t layer_rows = args.layer_rows;
   HostModel ref_m, q_m;
   Status s = load_model(ref_path, &ref_m);
+  if (s.ok()) s = check_fp32_reference(ref_m.file, ref_path);
   if (s.ok()) s = load_model(model_path, &q_m);
   if (!s.ok()) return fail(s);
   if (std::memcmp(&ref_m.file.config, &q_m.file.config, sizeof(ModelConfig)) != 0)
     return fail(make_status(StatusCode::kInvalidArgument, "the two models have different configs"));
   Rig rig;
-  if (!(s = load_rig_file(rig_path, &rig)).ok()) return fail(s);
   const ModelConfig& cfg = ref_m.file.config;
+  if (!(s = load_rig_file(rig_path, &rig)).ok() || !(s = check_rig_for_model(rig, cfg)).ok()) return fail(s);
   std::vector<std::vector<float>> frames;
   if (!args.frame_files.empty()) s = load_frames(args.frame_files, cfg, &frames);
   else s = synthetic_frames(rig, cfg, args.frame_seed, args.n_frames, &frames);

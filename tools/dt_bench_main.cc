@@ -206,6 +206,7 @@ int main(int argc, char** argv) {
   Status s = load_model(model_path, &model);
   Rig rig;
   if (s.ok()) s = load_rig_file(rig_path, &rig);
+  if (s.ok()) s = check_rig_for_model(rig, model.file.config);
   if (!s.ok()) {
     std::fprintf(stderr, "dt-bench: %s\n", s.message);
     return 1;

@@ -178,6 +178,7 @@ int main(int argc, char** argv) {
   Rig rig;
   Status s = load_model(model_path, &model);
   if (s.ok()) s = load_rig_file(rig_path, &rig);
+  if (s.ok()) s = check_rig_for_model(rig, model.file.config);
   Counter counter;
   PipelineOptions opts;
   opts.tokenizer.observer = on_linear, opts.tokenizer.observer_ctx = &counter;

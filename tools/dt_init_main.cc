@@ -36,6 +36,7 @@ Status write_weights(const ModelConfig& cfg, uint64_t seed, const std::string& p
 Status write_inputs(const ModelConfig& cfg, const std::string& rig_path, uint64_t frame_seed, const std::string& path) {
   Rig rig;
   DTRT_RETURN_IF_ERROR(load_rig_file(rig_path, &rig));
+  DTRT_RETURN_IF_ERROR(check_rig_for_model(rig, cfg));
   std::vector<float> img(static_cast<size_t>(rig.n_cams) * 3 * cfg.img_h * cfg.img_w);
   DTRT_RETURN_IF_ERROR(render_synthetic_frames(rig, cfg.img_h, cfg.img_w, frame_seed, img.data()));
   SafetensorsWriter w;

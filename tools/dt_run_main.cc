@@ -38,7 +38,8 @@ int main(int argc, char** argv) {
   Status s = load_model(model_path, &model);
   if (!s.ok()) return fail(s);
   Rig rig;
-  if (!(s = load_rig_file(rig_path, &rig)).ok()) return fail(s);
+  if (!(s = load_rig_file(rig_path, &rig)).ok() || !(s = check_rig_for_model(rig, model.file.config)).ok())
+    return fail(s);
   ThreadPool pool(threads);
   PipelineOptions opts;
   opts.keep_stages = true;

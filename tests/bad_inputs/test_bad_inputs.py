@@ -78,6 +78,27 @@ def output_checks(work, w, m):
     full_disk_check(work, w)
 
 
+def rig_and_reference_checks(work, w, m):
+    """A rig whose camera count is not the model's, and an int8 model as dt-accuracy's --ref."""
+    rig = json.load(open(RIG))
+    rig["cameras"].append(dict(rig["cameras"][0], name="CAM_EXTRA"))
+    r7 = f"{work}/r7.json"
+    json.dump(rig, open(r7, "w"))
+    seven = r"rig 'nuscenes6' has 7 cameras, the tiny model has 6"
+    q8 = f"{work}/q8.dtm"
+    expect_error("dt-quant int8: a 7-camera rig for a 6-camera model",
+                 [f"{BUILD}/bin/dt-quant", "--precision", "int8", "--calib", "1", "--rig", r7, w, "-o", q8], seven)
+    expect_error("dt-accuracy: a 7-camera rig for a 6-camera model",
+                 [f"{BUILD}/bin/dt-accuracy", "--rig", r7, "--model", m, "--ref", m, "--frames", "1"], seven)
+    expect_error("dt-init: a 7-camera rig for the tiny preset",
+                 [f"{BUILD}/bin/dt-init", "--rig", r7, "--inputs-out", f"{work}/in7.safetensors", "-o",
+                  f"{work}/w7.safetensors"], seven)
+    subprocess.run([f"{BUILD}/bin/dt-quant", "--precision", "int8", "--calib", "1", w, "-o", q8], check=True,
+                   capture_output=True)
+    expect_error("dt-accuracy: an int8 model as --ref", [f"{BUILD}/bin/dt-accuracy", "--ref", q8, "--model", m,
+                                                          "--frames", "1"], r"--ref .* is not an fp32 model")
+
+
 def full_disk_check(work, w):
     """A model bigger than a 64 KB tmpfs written over a small file there: the old file stays
     whole and no temporary file is left. Mounting needs root: otherwise SKIP."""
@@ -185,6 +206,7 @@ def main():
         open(f"{work}/d/heldout/a.safetensors", "wb").write(open(w, "rb").read())
         expect_error("dt-accuracy --tasks: not a sample", [f"{BUILD}/bin/dt-accuracy", "--tasks", "--data", f"{work}/d", "--model", m], r"images")
         output_checks(work, w, m)
+        rig_and_reference_checks(work, w, m)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("bad-inputs")
