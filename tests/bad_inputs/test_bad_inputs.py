@@ -99,6 +99,40 @@ def rig_and_reference_checks(work, w, m):
                                                           "--frames", "1"], r"--ref .* is not an fp32 model")
 
 
+def safetensors_bytes(tensors):
+    """{name: (dtype, shape, payload bytes)} as a safetensors file (no torch needed)."""
+    header, data = {}, b""
+    for name, (dtype, shape, payload) in tensors.items():
+        header[name] = {"dtype": dtype, "shape": shape, "data_offsets": [len(data), len(data) + len(payload)]}
+        data += payload
+    h = json.dumps(header).encode()
+    h += b" " * (-len(h) % 8)
+    return struct.pack("<Q", len(h)) + h + data
+
+
+def dt_op_checks(work):
+    """dt-op validates every input before sizing a buffer (host/kernel_op.h)."""
+    def op_case(name, op, tensors, pattern):
+        path = f"{work}/op_{len(os.listdir(work))}.safetensors"
+        open(path, "wb").write(safetensors_bytes(tensors))
+        expect_error(name, [f"{BUILD}/bin/dt-op", op, "--inputs", path, "-o", f"{work}/op_out.safetensors"], pattern)
+    f32 = lambda n: struct.pack(f"<{n}f", *([0.5] * n))
+    op_case("dt-op gemm: K = 0 and M*N past 2^64", "gemm",
+            {"a": ("F32", [1 << 40, 0], b""), "b": ("F32", [0, 1 << 40], b"")}, r"out \[M, N\] is too large")
+    op_case("dt-op gemm: M = 0", "gemm", {"a": ("F32", [0, 2], b""), "b": ("F32", [2, 3], f32(6))},
+            r"'a' has an empty dimension")
+    op_case("dt-op gemm: M*N over the limit", "gemm",
+            {"a": ("F32", [65536, 1], f32(65536)), "b": ("F32", [1, 65536], f32(65536))}, r"out \[M, N\] is too large")
+    ln = {"x": ("F32", [2, 4], f32(8)), "weight": ("F32", [4], f32(4)), "bias": ("F32", [4], f32(4))}
+    op_case("dt-op layernorm: an empty eps", "layernorm", dict(ln, eps=("F32", [0], b"")),
+            r"'eps' has an empty dimension")
+    op_case("dt-op layernorm: eps of two numbers", "layernorm", dict(ln, eps=("F32", [2], f32(2))),
+            r"eps must be f32 \[1\]")
+    op_case("dt-op layernorm: a NaN eps", "layernorm", dict(ln, eps=("F32", [1], struct.pack("<f", float("nan")))),
+            r"eps must be a finite number")
+    check("dt-op: no output after an error", not os.path.exists(f"{work}/op_out.safetensors"))
+
+
 def full_disk_check(work, w):
     """A model bigger than a 64 KB tmpfs written over a small file there: the old file stays
     whole and no temporary file is left. Mounting needs root: otherwise SKIP."""
@@ -207,6 +241,7 @@ def main():
         expect_error("dt-accuracy --tasks: not a sample", [f"{BUILD}/bin/dt-accuracy", "--tasks", "--data", f"{work}/d", "--model", m], r"images")
         output_checks(work, w, m)
         rig_and_reference_checks(work, w, m)
+        dt_op_checks(work)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("bad-inputs")

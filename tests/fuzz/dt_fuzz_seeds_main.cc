@@ -1,6 +1,7 @@
 // Writes the seed corpora of the fuzz targets from valid files: a micro model file (a
 // custom config small enough that the fuzzer runs fast), the tiny-preset safetensors
-// header, the nuscenes6 rig, a scene-token file.
+// header, the nuscenes6 rig, a scene-token file, one small valid input per dt-op OP (the
+// OP's index byte, then its safetensors file).
 //   dt-fuzz-seeds OUT_DIR
 #include <cstdio>
 #include <cstring>
@@ -17,6 +18,51 @@ using namespace dtrt;
 
 static void save(const std::string& path, const std::vector<uint8_t>& b) {
   std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+}
+
+// One f32 tensor of `shape` filled with small varied values.
+static void add_f32(SafetensorsWriter* w, const char* name, const std::vector<int64_t>& shape) {
+  int64_t n = 1;
+  for (int64_t d : shape) n *= d;
+  std::vector<float> v(static_cast<size_t>(n));
+  for (size_t i = 0; i < v.size(); ++i) v[i] = 0.25f * static_cast<float>(i % 7) - 0.5f;
+  w->add(name, DType::kF32, shape, v.data(), v.size() * sizeof(float));
+}
+
+static bool save_op_seed(const std::string& path, uint8_t op, const SafetensorsWriter& w) {
+  std::vector<uint8_t> bytes;
+  if (!w.serialize(&bytes).ok()) return false;
+  bytes.insert(bytes.begin(), op);
+  save(path, bytes);
+  return true;
+}
+
+// The OP order of tests/fuzz/kernel_op_fuzz.cc: msda, layernorm, gemm, masked_attention.
+static bool save_kernel_op_seeds(const std::string& dir) {
+  SafetensorsWriter msda, ln, gemm, att;
+  add_f32(&msda, "value", {1, 20, 2, 4});
+  const int64_t shapes[4] = {4, 4, 2, 2};
+  msda.add("spatial_shapes", DType::kI64, {2, 2}, shapes, sizeof shapes);
+  add_f32(&msda, "sampling_locations", {1, 3, 2, 2, 2, 2});
+  add_f32(&msda, "attention_weights", {1, 3, 2, 2, 2});
+  add_f32(&ln, "x", {3, 8});
+  add_f32(&ln, "weight", {8});
+  add_f32(&ln, "bias", {8});
+  const float eps = 1e-5f;
+  ln.add("eps", DType::kF32, {1}, &eps, sizeof eps);
+  add_f32(&gemm, "a", {3, 5});
+  add_f32(&gemm, "b", {5, 4});
+  add_f32(&gemm, "bias", {4});
+  add_f32(&att, "q", {2, 5, 4});
+  add_f32(&att, "k", {2, 6, 4});
+  add_f32(&att, "v", {2, 6, 4});
+  std::vector<uint8_t> mask(30);
+  for (size_t i = 0; i < mask.size(); ++i) mask[i] = i % 3 != 0;
+  att.add("mask", DType::kU8, {5, 6}, mask.data(), mask.size());
+  const int64_t tile[2] = {2, 4};
+  att.add("tile", DType::kI64, {2}, tile, sizeof tile);
+  return save_op_seed(dir + "/msda.bin", 0, msda) && save_op_seed(dir + "/layernorm.bin", 1, ln) &&
+         save_op_seed(dir + "/gemm.bin", 2, gemm) && save_op_seed(dir + "/masked_attention.bin", 3, att);
 }
 
 int main(int argc, char** argv) {
@@ -44,6 +90,8 @@ int main(int argc, char** argv) {
   w.set_metadata("config", "{}");
   if (!(s = w.serialize(&bytes)).ok()) return 1;
   save(out + "/safetensors/small.safetensors", bytes);
+
+  if (!save_kernel_op_seeds(out + "/kernel_op")) return 1;
 
   std::vector<float> tokens(32 * 32 * 4, 0.5f);
   TokenFileHeader h;

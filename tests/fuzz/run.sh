@@ -7,11 +7,11 @@
 set -u
 fb=${1:-build/fuzz}; secs=${2:-60}; hb=${3:-build}
 corpus="$fb/corpus"
-mkdir -p "$corpus"/{model_file,safetensors,rig,token_file} "$fb/artifacts"
+mkdir -p "$corpus"/{model_file,safetensors,rig,token_file,kernel_op} "$fb/artifacts"
 "$hb/test/dt-fuzz-seeds" "$corpus" || { echo "fuzz: cannot make seeds"; exit 1; }
 cp firmware/rigs/*.json "$corpus/rig/"
 failed=0; passed=0
-for t in model_file safetensors rig token_file; do
+for t in model_file safetensors rig token_file kernel_op; do
   log="$fb/$t.log"
   runs=(); [ -n "${FUZZ_RUNS:-}" ] && runs=(-runs="$FUZZ_RUNS")
   "$fb/test/fuzz-$t" "$corpus/$t" "${runs[@]}" -max_total_time="$secs" -timeout=10 -rss_limit_mb=2048 \
