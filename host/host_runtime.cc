@@ -4,12 +4,25 @@
 #include <cstring>
 
 #include "host/safetensors.h"
+#include "runtime/graph/decoder_weights.h"
+#include "runtime/graph/weights.h"
 
 namespace dtrt {
 
 Status load_model(const std::string& path, HostModel* out) {
   DTRT_RETURN_IF_ERROR(read_file_aligned(path, &out->bytes));
-  return parse_model_file(out->bytes.data, out->bytes.size, &out->file);
+  DTRT_RETURN_IF_ERROR(parse_model_file(out->bytes.data, out->bytes.size, &out->file));
+  return verify_model_weights(out->file);
+}
+
+Status verify_model_weights(const ModelFile& model) {
+  auto tok = std::make_unique<TokenizerWeights>();  // tables of pointers, too big for the stack
+  DTRT_RETURN_IF_ERROR(bind_from_model(model, tok.get()));
+  uint32_t decoder_tensors = 0;
+  DTRT_RETURN_IF_ERROR(count_decoder_tensors(model, &decoder_tensors));
+  if (decoder_tensors == 0) return Status::Ok();
+  auto dec = std::make_unique<DecoderWeights>();
+  return bind_decoder_from_model(model, dec.get());
 }
 
 Status model_from_tensors(const ModelConfig& cfg, const std::vector<ModelTensor>& tensors, HostModel* out) {
@@ -25,6 +38,7 @@ Status model_from_tensors(const ModelConfig& cfg, const std::vector<ModelTensor>
 
 Status make_pipeline(const ModelFile& model, const Rig& rig, const PipelineOptions& opts, HostPipeline* out,
                      size_t arena_bytes) {
+  DTRT_RETURN_IF_ERROR(verify_model_weights(model));  // the config is a verified fact before it sizes the arena
   DTRT_RETURN_IF_ERROR(out->pipe->plan(model.config, opts));
   out->arena.assign(arena_bytes ? arena_bytes : out->pipe->required_arena_bytes(), 0);
   return out->pipe->init(model, rig, out->arena.data(), out->arena.size(), opts);

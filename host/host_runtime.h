@@ -15,7 +15,14 @@ struct HostModel {
   AlignedBytes bytes;
   ModelFile file;
 };
+// Reads, parses and verifies the model: every weight the config names present with the
+// config's shape (bind_from_model, and the decoder's when the file has them). So that a
+// config is trusted only once the weights in the file agree with it, before anything is
+// sized from it: a crafted 8 MB model whose config claims huge sizes used to cost
+// gigabytes of arena and seconds of set-up before "shape mismatch".
 Status load_model(const std::string& path, HostModel* out);
+// The same checks for a parsed model (make_pipeline runs them before it plans).
+Status verify_model_weights(const ModelFile& model);
 // A model made in memory from tensors (serialize_model, then parsed as a file would be).
 Status model_from_tensors(const ModelConfig& cfg, const std::vector<ModelTensor>& tensors, HostModel* out);
 
