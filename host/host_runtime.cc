@@ -1,7 +1,10 @@
 #include "host/host_runtime.h"
 
+#include <unistd.h>
+
 #include <chrono>
 #include <cstring>
+#include <new>
 
 #include "host/safetensors.h"
 #include "runtime/graph/decoder_weights.h"
@@ -36,11 +39,31 @@ Status model_from_tensors(const ModelConfig& cfg, const std::vector<ModelTensor>
   return parse_model_file(al.data, al.size, &out->file);
 }
 
+// An arena larger than the machine's memory would be zero-filled into the OOM killer (or
+// throw): a config whose output sizes are not tied to any weight (the occupancy grid, the
+// input size) can ask for terabytes. A clear error instead.
+Status check_arena_fits(size_t bytes, const ModelConfig& cfg) {
+  const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGESIZE);
+  if (pages <= 0 || page <= 0) return Status::Ok();  // unknown: let the allocation answer
+  const unsigned long long memory = static_cast<unsigned long long>(pages) * static_cast<unsigned long long>(page);
+  if (bytes <= memory) return Status::Ok();
+  return make_status(StatusCode::kInvalidArgument,
+                     "the %s model's config needs an arena of %zu bytes, more than this machine's %llu bytes of "
+                     "memory", cfg.preset, bytes, memory);
+}
+
 Status make_pipeline(const ModelFile& model, const Rig& rig, const PipelineOptions& opts, HostPipeline* out,
                      size_t arena_bytes) {
   DTRT_RETURN_IF_ERROR(verify_model_weights(model));  // the config is a verified fact before it sizes the arena
   DTRT_RETURN_IF_ERROR(out->pipe->plan(model.config, opts));
-  out->arena.assign(arena_bytes ? arena_bytes : out->pipe->required_arena_bytes(), 0);
+  const size_t bytes = arena_bytes ? arena_bytes : out->pipe->required_arena_bytes();
+  DTRT_RETURN_IF_ERROR(check_arena_fits(bytes, model.config));
+  try {
+    out->arena.assign(bytes, 0);
+  } catch (const std::bad_alloc&) {
+    return make_status(StatusCode::kInvalidArgument, "cannot allocate an arena of %zu bytes for the %s model", bytes,
+                       model.config.preset);
+  }
   return out->pipe->init(model, rig, out->arena.data(), out->arena.size(), opts);
 }
 

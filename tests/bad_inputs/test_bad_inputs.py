@@ -192,6 +192,26 @@ def main():
         expect_error("tensor shape does not match the config", drivetok(variant("shape", reseal(bad))),
                      r"shape mismatch.*patchify\.proj")
 
+        # Plan only from verified facts: a config whose sizes the weights do not have fails at
+        # load, before any camera is set up or any arena sized (it cost gigabytes and seconds).
+        cfg_field = lambda i: HEADER + 16 + 4 * i  # ModelConfig: preset[16], then 4-byte fields
+        bad = bytearray(good)
+        struct.pack_into("<I", bad, cfg_field(15), 2048)  # c_bev
+        rc, out = run(drivetok(variant("c_bev", reseal(bad))))
+        check("config sizes the weights do not have: fails at load",
+              rc == 1 and re.search(r"shape mismatch.*lateral_convs.*needs \[2048", out) and "camera 0" not in out,
+              f"exit {rc}: {out.strip().splitlines()[-1] if out.strip() else ''}")
+        # Sizes no weight is tied to (the occupancy grid) can ask for more memory than there is.
+        bad = bytearray(good)
+        for i in (44, 45, 46):
+            struct.pack_into("<I", bad, cfg_field(i), 1024)  # occ_grid
+        mem_kb = int(re.search(r"MemTotal:\s+(\d+)", open("/proc/meminfo").read()).group(1))
+        if mem_kb * 1024 > 64 << 30:  # the grid asks for 77 GB: a bigger machine would really allocate it
+            skip("config asks for an arena past the machine's memory", f"this machine has {mem_kb >> 20} GB")
+        else:
+            expect_error("config asks for an arena past the machine's memory",
+                         drivetok(variant("occ", reseal(bad)), RIG, "--mode", "full"), r"more than this machine's .* memory")
+
         # Drop the last table entry: the runtime must name the missing tensor.
         bad = bytearray(good)
         struct.pack_into("<I", bad, 28, n_tensors - 1)
