@@ -18,6 +18,44 @@ Status load_model(const std::string& path, HostModel* out) {
   return verify_model_weights(out->file);
 }
 
+namespace {
+
+// Index of the first element whose exponent bits are all ones (NaN or Inf), or -1.
+int64_t first_non_finite(const uint8_t* p, uint64_t nbytes, DType dt) {
+  if (dt == DType::kF32) {
+    for (uint64_t i = 0; i + 4 <= nbytes; i += 4) {
+      uint32_t v;
+      std::memcpy(&v, p + i, 4);
+      if ((v & 0x7f800000u) == 0x7f800000u) return static_cast<int64_t>(i / 4);
+    }
+  } else if (dt == DType::kBF16 || dt == DType::kF16) {
+    const uint16_t mask = dt == DType::kBF16 ? 0x7f80u : 0x7c00u;
+    for (uint64_t i = 0; i + 2 <= nbytes; i += 2) {
+      uint16_t v;
+      std::memcpy(&v, p + i, 2);
+      if ((v & mask) == mask) return static_cast<int64_t>(i / 2);
+    }
+  }
+  return -1;
+}
+
+}  // namespace
+
+Status check_finite_weights(const ModelFile& model, const std::string& what) {
+  for (uint32_t i = 0; i < model.n_tensors; ++i) {
+    const DtmTensor& t = model.table[i];
+    const DType dt = static_cast<DType>(t.dtype);
+    int64_t at = first_non_finite(static_cast<const uint8_t*>(model.payload(t)), t.nbytes, dt);
+    const bool weight = at >= 0;
+    if (!weight && t.n_scales)
+      at = first_non_finite(reinterpret_cast<const uint8_t*>(model.scales(t)), uint64_t{t.n_scales} * 4, DType::kF32);
+    if (at >= 0)
+      return make_status(StatusCode::kBadModelFile, "model file %s: tensor '%s' holds NaN or Inf (%s element %lld)",
+                         what.c_str(), t.name, weight ? "weight" : "scale", static_cast<long long>(at));
+  }
+  return Status::Ok();
+}
+
 Status verify_model_weights(const ModelFile& model) {
   auto tok = std::make_unique<TokenizerWeights>();  // tables of pointers, too big for the stack
   DTRT_RETURN_IF_ERROR(bind_from_model(model, tok.get()));

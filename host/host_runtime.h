@@ -23,6 +23,11 @@ struct HostModel {
 Status load_model(const std::string& path, HostModel* out);
 // The same checks for a parsed model (make_pipeline runs them before it plans).
 Status verify_model_weights(const ModelFile& model);
+
+// kBadModelFile "model file WHAT: tensor 'NAME' holds NaN or Inf (element I)" for the first
+// non-finite f32 / bf16 / f16 weight or int8 scale (docs/reliability.md "Non-finite
+// numbers": a kernel may turn a NaN into a finite value, so outputs alone cannot show one).
+Status check_finite_weights(const ModelFile& model, const std::string& what);
 // A model made in memory from tensors (serialize_model, then parsed as a file would be).
 Status model_from_tensors(const ModelConfig& cfg, const std::vector<ModelTensor>& tensors, HostModel* out);
 

@@ -147,9 +147,35 @@ Status calibration_stats(const Args& a, const ModelConfig& cfg, const std::map<s
     std::printf("dt-quant: smoothed %d LayerNorm -> int8 Linear pairs (alpha %.2f)\n", done, a.smooth);
   }
   *frames_used = static_cast<uint32_t>(frames.size());
+  uint64_t skipped = 0;  // the policy of docs/reliability.md "Non-finite numbers": skipped and counted
+  size_t layers = 0;
+  const char* example = nullptr;
+  for (const auto& kv : *stats)
+    if (kv.second.non_finite) {
+      skipped += kv.second.non_finite, ++layers;
+      if (!example) example = kv.first.c_str();
+    }
+  if (skipped)
+    std::fprintf(stderr, "dt-quant: warning: calibration skipped %llu non-finite (NaN/Inf) activation values at the "
+                 "inputs of %zu layers (e.g. '%s'): the checkpoint's weights overflow\n",
+                 static_cast<unsigned long long>(skipped), layers, example);
   std::printf("dt-quant: calibrated %zu layer inputs on %u frame(s), method %s\n", stats->size(), *frames_used,
               a.method_name.c_str());
   return Status::Ok();
+}
+
+// What dt-quant writes, the runtime loads: the tensors go through the same parse, bind and
+// finiteness checks first (an overflowing checkpoint used to give int8 scales of 0, a
+// model file the runtime then refused).
+Status check_model_to_write(const ModelConfig& cfg, const std::vector<ModelTensor>& tensors) {
+  HostModel m;
+  Status s = model_from_tensors(cfg, tensors, &m);
+  if (s.ok()) s = verify_model_weights(m.file);
+  if (s.ok()) s = check_finite_weights(m.file, "to write");
+  if (s.ok()) return s;
+  const size_t code_name = std::strlen(status_code_name(s.code)) + 2;  // "bad model file: "
+  return make_status(s.code, "the model would not load, nothing written: %s",
+                     std::strlen(s.message) > code_name ? s.message + code_name : s.message);
 }
 
 }  // namespace
@@ -183,6 +209,7 @@ int main(int argc, char** argv) {
   QuantSummary sum;
   if (!(s = quantize_tensors(tensors, plan, stats, a.method, a.percentile, frames_used, &quantised, &sum)).ok())
     return fail(s);
+  if (!(s = check_model_to_write(cfg, quantised)).ok()) return fail(s);
   if (!(s = write_model_file(a.out, cfg, quantised)).ok()) return fail(s);
   std::printf("dt-quant: wrote %s (%s preset, %s: %d int8 + %d bf16 + %d fp32 tensors, %.2f MB of weights)\n",
               a.out.c_str(), cfg.preset, a.precision.c_str(), sum.n_int8, sum.n_bf16, sum.n_f32,

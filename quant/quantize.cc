@@ -102,10 +102,19 @@ void observe(void* ctx, const char* name, const float* x, int64_t rows, int64_t 
   if (name == nullptr) return;
   if (!c->histogram) {
     std::vector<double> col(static_cast<size_t>(cols), 0.0);
+    uint64_t non_finite = 0;
     for (int64_t r = 0; r < rows; ++r)
-      for (int64_t k = 0; k < cols; ++k) col[k] = std::max(col[k], static_cast<double>(std::fabs(x[r * ld + k])));
+      for (int64_t k = 0; k < cols; ++k) {
+        const float v = x[r * ld + k];
+        if (!std::isfinite(v)) {
+          ++non_finite;
+          continue;
+        }
+        col[k] = std::max(col[k], static_cast<double>(std::fabs(v)));
+      }
     std::lock_guard<std::mutex> lock(c->mu);
     LayerStats& s = (*c->stats)[name];
+    s.non_finite += non_finite;
     if (s.col_absmax.size() != col.size()) s.col_absmax.assign(col.size(), 0.0);
     for (size_t k = 0; k < col.size(); ++k) {
       s.col_absmax[k] = std::max(s.col_absmax[k], col[k]);
@@ -120,11 +129,13 @@ void observe(void* ctx, const char* name, const float* x, int64_t rows, int64_t 
     std::lock_guard<std::mutex> lock(c->mu);
     hmax = (*c->stats)[name].hist_max;
   }
-  if (!(hmax > 0)) return;
+  if (!(hmax > 0) || !std::isfinite(hmax)) return;
   const double inv = kHistBins / hmax;
   for (int64_t r = 0; r < rows; ++r)
     for (int64_t k = 0; k < cols; ++k) {
-      const double a = std::fabs(static_cast<double>(x[r * ld + k])) * inv;
+      const float v = x[r * ld + k];
+      if (!std::isfinite(v)) continue;  // counted in pass 1
+      const double a = std::fabs(static_cast<double>(v)) * inv;
       const int b = a >= kHistBins ? kHistBins - 1 : static_cast<int>(a);
       ++h[static_cast<size_t>(b)];
     }
@@ -299,6 +310,9 @@ Status load_frames(const std::vector<std::string>& paths, const ModelConfig& cfg
                          cfg.img_h, cfg.img_w);
     std::vector<float> f(static_cast<size_t>(im->numel()));
     std::memcpy(f.data(), im->data, f.size() * 4);
+    for (size_t i = 0; i < f.size(); ++i)  // an input frame is data, not an activation: refused, not skipped
+      if (!std::isfinite(f[i]))
+        return make_status(StatusCode::kInvalidArgument, "%s: 'images' holds NaN or Inf (element %zu)", p.c_str(), i);
     out->push_back(std::move(f));
   }
   return Status::Ok();

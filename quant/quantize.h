@@ -46,6 +46,7 @@ struct LayerStats {
   std::vector<uint64_t> hist;  // |x| histogram over [0, hist_max), kHistBins bins
   double hist_max = 0;
   std::vector<double> col_absmax;  // max |x| of each input column (quant/outliers.h)
+  uint64_t non_finite = 0;         // NaN / Inf inputs seen (pass 1), left out of every statistic
 };
 constexpr int kHistBins = 2048;
 
@@ -54,6 +55,8 @@ constexpr int kHistBins = 2048;
 // multi-threaded. A model with the decoder's tensors also runs the decoder and heads (full
 // mode) on each frame's scene tokens, so their Linears get statistics too. `progress`
 // (optional) is called after every frame with the frames done of 2·frames.size().
+// Non-finite activations are skipped and counted (LayerStats::non_finite): a NaN cast to a
+// histogram bin used to index out of bounds (docs/reliability.md "Non-finite numbers").
 Status calibrate(const ModelFile& fp32_model, const Rig& rig, const std::vector<std::vector<float>>& frames,
                  const Parallel* parallel, std::map<std::string, LayerStats>* stats,
                  const std::function<void(int done, int total)>& progress = nullptr);

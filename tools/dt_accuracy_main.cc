@@ -46,11 +46,18 @@ int fail(const Status& s) {
   return 2;
 }
 
+// Non-finite values are counted, never summed (a NaN would make every figure NaN, and a
+// NaN compares false against every threshold: it used to PASS).
 struct ErrStats {
   double ab = 0, aa = 0, bb = 0, ee = 0, max_abs = 0;
-  uint64_t n = 0;
+  uint64_t n = 0, ref_non_finite = 0, q_non_finite = 0;
   void add(const float* a, const float* b, int64_t count) {  // a: fp32 reference, b: quantised
     for (int64_t i = 0; i < count; ++i) {
+      const bool fa = std::isfinite(a[i]), fb = std::isfinite(b[i]);
+      if (!fa || !fb) {
+        ref_non_finite += !fa, q_non_finite += !fb;
+        continue;
+      }
       const double x = a[i], y = b[i], e = x - y;
       ab += x * y, aa += x * x, bb += y * y, ee += e * e;
       max_abs = std::max(max_abs, std::fabs(e));
@@ -182,7 +189,8 @@ Status run_frames(const ModelFile& model, const Rig& rig, const std::vector<std:
 
 void json_stats(JsonWriter* j, const ErrStats& s) {
   j->begin_object().field("cosine", s.cosine()).field("sqnr_db", s.sqnr_db()).field("max_abs_err", s.max_abs);
-  j->field("n", s.n).end_object();
+  j->field("n", s.n).field("ref_non_finite", s.ref_non_finite).field("quantised_non_finite", s.q_non_finite);
+  j->end_object();
 }
 
 struct Args {
@@ -259,7 +267,9 @@ int main(int argc, char** argv) {
   HostModel ref_m, q_m;
   Status s = load_model(ref_path, &ref_m);
   if (s.ok()) s = check_fp32_reference(ref_m.file, ref_path);
+  if (s.ok()) s = check_finite_weights(ref_m.file, ref_path);
   if (s.ok()) s = load_model(model_path, &q_m);
+  if (s.ok()) s = check_finite_weights(q_m.file, model_path);
   if (!s.ok()) return fail(s);
   if (std::memcmp(&ref_m.file.config, &q_m.file.config, sizeof(ModelConfig)) != 0)
     return fail(make_status(StatusCode::kInvalidArgument, "the two models have different configs"));
@@ -390,6 +400,13 @@ int main(int argc, char** argv) {
     if (stage[i].sqnr_db() < worst_sqnr) worst_sqnr = stage[i].sqnr_db(), worst_head = names[i];
     pass = pass && stage[i].cosine() >= min_cos && stage[i].sqnr_db() >= min_sqnr;
   }
+  for (size_t i = 0; i < names.size(); ++i)
+    if (stage[i].ref_non_finite || stage[i].q_non_finite) {
+      std::printf("\nstage %s: %llu non-finite (NaN/Inf) values from the fp32 reference, %llu from the quantised "
+                  "model: FAIL\n", names[i].c_str(), static_cast<unsigned long long>(stage[i].ref_non_finite),
+                  static_cast<unsigned long long>(stage[i].q_non_finite));
+      pass = false;
+    }
   std::vector<std::string> suggest;
   if (!sens.empty()) {
     // Layers that alone cost more than a tenth of the noise budget.

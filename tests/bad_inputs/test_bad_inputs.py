@@ -133,6 +133,59 @@ def dt_op_checks(work):
     check("dt-op: no output after an error", not os.path.exists(f"{work}/op_out.safetensors"))
 
 
+def patched_safetensors(src, dst, name, value, index=0):
+    """A copy of src with one f32 element of tensor `name` set to value."""
+    b = bytearray(open(src, "rb").read())
+    n = struct.unpack_from("<Q", b, 0)[0]
+    header = json.loads(b[8:8 + n])
+    struct.pack_into("<f", b, 8 + n + header[name]["data_offsets"][0] + 4 * index, value)
+    open(dst, "wb").write(b)
+    return dst
+
+
+def non_finite_checks(work, w, m, good):
+    """docs/reliability.md "Non-finite numbers": refused with the tensor's name, skipped and
+    counted in calibration, a failure in dt-accuracy; never a crash or a PASS."""
+    quant = [f"{BUILD}/bin/dt-quant", "--precision"]
+    ffn = "encoder.layers.0.ffns.0.layers.0.0.weight"
+    w_nan = patched_safetensors(w, f"{work}/w_nan.safetensors", ffn, float("nan"))
+    expect_error("dt-quant: a NaN weight", quant + ["int8", "--calib", "1", w_nan, "-o", f"{work}/x.dtm"],
+                 re.escape(f"tensor '{ffn}' holds NaN or Inf"))
+    frames = f"{work}/frames.safetensors"
+    subprocess.run([f"{BUILD}/bin/dt-init", "--preset", "tiny", "--inputs-out", frames, "-o", f"{work}/w2.safetensors"],
+                   check=True, capture_output=True)
+    inf_frames = patched_safetensors(frames, f"{work}/frames_inf.safetensors", "images", float("inf"), 100)
+    expect_error("dt-quant: one Inf pixel in the calibration inputs",
+                 quant + ["int8", "--inputs", inf_frames, w, "-o", f"{work}/x.dtm"],
+                 r"frames_inf\.safetensors: 'images' holds NaN or Inf \(element 100\)")
+    expect_error("dt-accuracy: one Inf pixel in --inputs",
+                 [f"{BUILD}/bin/dt-accuracy", "--ref", m, "--model", m, "--inputs", inf_frames], r"holds NaN or Inf")
+    # Finite weights whose activations overflow: calibration skips and counts them (it used to
+    # index a histogram with NaN), and the scales that come out are refused before writing.
+    w_big = patched_safetensors(w, f"{work}/w_big.safetensors", "img_backbone.patch_embed.proj.weight", 3e38)
+    rc, out = run(quant + ["int8", "--calib", "1", w_big, "-o", f"{work}/big.dtm"])
+    check("dt-quant int8: overflowing activations are skipped and counted, no crash",
+          rc == 1 and re.search(r"calibration skipped \d+ non-finite", out) and "nothing written" in out
+          and not os.path.exists(f"{work}/big.dtm"), f"exit {rc}: {out.strip().splitlines()[-1]}")
+    m_big = f"{work}/big_fp32.dtm"
+    subprocess.run(quant + ["fp32", w_big, "-o", m_big], check=True, capture_output=True)
+    expect_error("dt-accuracy: non-finite outputs FAIL", [f"{BUILD}/bin/dt-accuracy", "--ref", m, "--model", m_big,
+                                                         "--frames", "1"], r"non-finite \(NaN/Inf\) values.*FAIL")
+    # A NaN weight that the kernels happen to turn finite (the scene tokens stay finite): it
+    # used to PASS; the weights themselves are checked.
+    n_tensors = struct.unpack_from("<I", good, 28)[0]
+    table, data = struct.unpack_from("<Q", good, 32)[0], struct.unpack_from("<Q", good, 40)[0]
+    bad = bytearray(good)
+    for i in range(n_tensors):
+        e = table + i * ENTRY
+        if bad[e:e + 96].split(b"\0")[0].decode() == ffn:
+            struct.pack_into("<f", bad, data + struct.unpack_from("<Q", bad, e + 120)[0], float("nan"))
+    m_nan = f"{work}/nan.dtm"
+    open(m_nan, "wb").write(bytes(reseal(bad)))
+    expect_error("dt-accuracy: a model with a NaN weight", [f"{BUILD}/bin/dt-accuracy", "--ref", m, "--model", m_nan,
+                                                           "--frames", "1"], re.escape(f"tensor '{ffn}' holds NaN or Inf"))
+
+
 def full_disk_check(work, w):
     """A model bigger than a 64 KB tmpfs written over a small file there: the old file stays
     whole and no temporary file is left. Mounting needs root: otherwise SKIP."""
@@ -262,6 +315,7 @@ def main():
         output_checks(work, w, m)
         rig_and_reference_checks(work, w, m)
         dt_op_checks(work)
+        non_finite_checks(work, w, m, good)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return finish("bad-inputs")
