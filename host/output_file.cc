@@ -54,6 +54,18 @@ void keep_mode(const std::string& path, int fd) {
   if (::stat(path.c_str(), &sb) == 0 && S_ISREG(sb.st_mode)) (void)::fchmod(fd, sb.st_mode & 07777);
 }
 
+// A target that exists and is not a regular file (/dev/null, /dev/stdout, a FIFO) is
+// written in place: renaming a temporary file over it would replace the device itself.
+Status write_in_place(const std::string& path, const FileBodyWriter& body) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_NOCTTY | O_CLOEXEC);
+  if (fd < 0) return io_error(path, errno);
+  errno = 0;
+  bool ok = body(fd);
+  int err = errno ? errno : EIO;
+  if (::close(fd) != 0 && ok) ok = false, err = errno;
+  return ok ? Status::Ok() : io_error(path, err);
+}
+
 }  // namespace
 
 bool write_all_fd(int fd, const void* data, size_t size) {
@@ -70,6 +82,9 @@ bool write_all_fd(int fd, const void* data, size_t size) {
 
 Status write_whole_file(const std::string& path, const FileBodyWriter& body) {
   if (path.empty() || path.back() == '/') return io_error(path, EISDIR);
+  struct stat sb;
+  if (::stat(path.c_str(), &sb) == 0 && !S_ISREG(sb.st_mode))
+    return S_ISDIR(sb.st_mode) ? io_error(path, EISDIR) : write_in_place(path, body);
   std::string dir, name, tmp;
   split_path(path, &dir, &name);
   const int fd = create_temp(dir, name, &tmp);

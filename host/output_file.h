@@ -11,6 +11,8 @@
 //
 // A process killed between 1 and 2 (SIGKILL, power loss) leaves the old target intact and
 // at most one ".NAME.tmp.*" file beside it. An existing target's permission bits are kept.
+// A target that exists and is not a regular file (/dev/null, a FIFO) is written in place:
+// a rename would replace the device node itself.
 //
 // Tools also refuse an output that is one of their inputs (refuse_output_over_inputs):
 // dt-quant -o w.safetensors w.safetensors would otherwise replace the checkpoint it reads.

@@ -135,6 +135,15 @@ TEST(OutputFile, NeverWritesThroughAnExistingName) {
   remove_all(dir);
 }
 
+// -o /dev/null must write to the device, never rename a regular file over it.
+TEST(OutputFile, WritesIntoADeviceInPlace) {
+  ASSERT_TRUE(write_whole_file("/dev/null", std::string("discarded")).ok());
+  struct stat sb;
+  ASSERT_EQ(::stat("/dev/null", &sb), 0);
+  EXPECT_TRUE(S_ISCHR(sb.st_mode)) << "/dev/null is no longer a device";
+  EXPECT_EQ(write_whole_file(::testing::TempDir(), std::string("x")).code, StatusCode::kIoError);
+}
+
 TEST(OutputFile, RefusesAnOutputThatIsAnInput) {
   const std::string dir = fresh_dir("same"), in = dir + "/w.safetensors";
   ASSERT_TRUE(write_whole_file(in, std::string("w")).ok());
