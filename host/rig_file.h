@@ -48,6 +48,12 @@ bool is_safe_file_name(const char* name);
 // A name with every control or non-ASCII byte escaped as \xNN, for logs.
 std::string printable_name(const char* name);
 
+// kBadRig unless the rig has one camera per camera input of the model: every host buffer
+// of frames is sized by the model's n_cams, and rendering or reading a rig's cameras into it
+// must not run past it (a 7-camera rig for a 6-camera model overflowed dt-quant's
+// calibration frames). Tools check this right after loading both.
+Status check_rig_for_model(const Rig& rig, const ModelConfig& cfg);
+
 // The rig as JSON text in the same format (numbers in shortest round-trip form, so
 // parse_rig_json(rig_to_json(r)) reproduces r exactly).
 std::string rig_to_json(const Rig& rig);

@@ -55,7 +55,7 @@ int parse_args(int argc, char** argv, Args* a) {
   Cli cli("dt-quant", "A safetensors checkpoint to a runtime model file (.dtm) in fp32, bf16 or int8.");
   cli.choice("--precision", &a->precision, {"fp32", "bf16", "int8"}, "precision of the Linear weights");
   cli.number("--calib", &a->calib_n, 1, 10000, "int8: synthetic calibration frames");
-  cli.list("--inputs", &a->calib_files, "A,B,...", "int8: calibrate on these input frame sets instead");
+  cli.input_list("--inputs", &a->calib_files, "A,B,...", "int8: calibrate on these input frame sets instead");
   cli.choice("--calib-method", &a->method_name, {"minmax", "percentile", "mse"}, "int8 activation scale rule");
   cli.number("--percentile", &a->percentile, 50.0, 100.0, "percentile of --calib-method percentile");
   cli.number("--calib-seed", &a->calib_seed, uint64_t{0}, UINT64_MAX, "seed of the first synthetic frame");
@@ -63,7 +63,7 @@ int parse_args(int argc, char** argv, Args* a) {
   cli.rig(&a->rig_path, false, "rig the calibration frames are rendered for");
   cli.threads(&a->threads);
   cli.choice("--preset", &a->preset, {"tiny", "ecu", "paper"}, "preset of the checkpoint (default: its metadata)");
-  cli.text("--map", &a->map_path, "FILE|NAME", "tensor name map (a file, or shipped: drivetok, dinov3-hf, timm-vit)");
+  cli.input_file("--map", &a->map_path, "FILE|NAME", "tensor name map (a file, or shipped: drivetok, dinov3-hf, timm-vit)");
   cli.flag("--no-decoder", &a->no_decoder, "leave the decoder's weights out (a tokenizer-only model)");
   const CliOpt stress = cli.number("--stress-outliers", &a->stress_seed, uint64_t{0}, UINT64_MAX,
                                    "first apply the exact outlier transform with this seed (quant/outliers.h)");
@@ -123,6 +123,7 @@ Status calibration_stats(const Args& a, const ModelConfig& cfg, const std::map<s
     return make_status(StatusCode::kInvalidArgument, "int8 calibration needs --rig FILE.json (no installed rigs were found)");
   Rig rig;
   DTRT_RETURN_IF_ERROR(load_rig_file(a.rig_path, &rig));
+  DTRT_RETURN_IF_ERROR(check_rig_for_model(rig, cfg));
   std::vector<std::vector<float>> frames;
   if (!a.calib_files.empty()) DTRT_RETURN_IF_ERROR(load_frames(a.calib_files, cfg, &frames));
   else DTRT_RETURN_IF_ERROR(synthetic_frames(rig, cfg, a.calib_seed, a.calib_n, &frames));
@@ -146,9 +147,35 @@ Status calibration_stats(const Args& a, const ModelConfig& cfg, const std::map<s
     std::printf("dt-quant: smoothed %d LayerNorm -> int8 Linear pairs (alpha %.2f)\n", done, a.smooth);
   }
   *frames_used = static_cast<uint32_t>(frames.size());
+  uint64_t skipped = 0;  // the policy of docs/reliability.md "Non-finite numbers": skipped and counted
+  size_t layers = 0;
+  const char* example = nullptr;
+  for (const auto& kv : *stats)
+    if (kv.second.non_finite) {
+      skipped += kv.second.non_finite, ++layers;
+      if (!example) example = kv.first.c_str();
+    }
+  if (skipped)
+    std::fprintf(stderr, "dt-quant: warning: calibration skipped %llu non-finite (NaN/Inf) activation values at the "
+                 "inputs of %zu layers (e.g. '%s'): the checkpoint's weights overflow\n",
+                 static_cast<unsigned long long>(skipped), layers, example);
   std::printf("dt-quant: calibrated %zu layer inputs on %u frame(s), method %s\n", stats->size(), *frames_used,
               a.method_name.c_str());
   return Status::Ok();
+}
+
+// What dt-quant writes, the runtime loads: the tensors go through the same parse, bind and
+// finiteness checks first (an overflowing checkpoint used to give int8 scales of 0, a
+// model file the runtime then refused).
+Status check_model_to_write(const ModelConfig& cfg, const std::vector<ModelTensor>& tensors) {
+  HostModel m;
+  Status s = model_from_tensors(cfg, tensors, &m);
+  if (s.ok()) s = verify_model_weights(m.file);
+  if (s.ok()) s = check_finite_weights(m.file, "to write");
+  if (s.ok()) return s;
+  const size_t code_name = std::strlen(status_code_name(s.code)) + 2;  // "bad model file: "
+  return make_status(s.code, "the model would not load, nothing written: %s",
+                     std::strlen(s.message) > code_name ? s.message + code_name : s.message);
 }
 
 }  // namespace
@@ -182,6 +209,7 @@ int main(int argc, char** argv) {
   QuantSummary sum;
   if (!(s = quantize_tensors(tensors, plan, stats, a.method, a.percentile, frames_used, &quantised, &sum)).ok())
     return fail(s);
+  if (!(s = check_model_to_write(cfg, quantised)).ok()) return fail(s);
   if (!(s = write_model_file(a.out, cfg, quantised)).ok()) return fail(s);
   std::printf("dt-quant: wrote %s (%s preset, %s: %d int8 + %d bf16 + %d fp32 tensors, %.2f MB of weights)\n",
               a.out.c_str(), cfg.preset, a.precision.c_str(), sum.n_int8, sum.n_bf16, sum.n_f32,

@@ -46,11 +46,18 @@ int fail(const Status& s) {
   return 2;
 }
 
+// Non-finite values are counted, never summed (a NaN would make every figure NaN, and a
+// NaN compares false against every threshold: it used to PASS).
 struct ErrStats {
   double ab = 0, aa = 0, bb = 0, ee = 0, max_abs = 0;
-  uint64_t n = 0;
+  uint64_t n = 0, ref_non_finite = 0, q_non_finite = 0;
   void add(const float* a, const float* b, int64_t count) {  // a: fp32 reference, b: quantised
     for (int64_t i = 0; i < count; ++i) {
+      const bool fa = std::isfinite(a[i]), fb = std::isfinite(b[i]);
+      if (!fa || !fb) {
+        ref_non_finite += !fa, q_non_finite += !fb;
+        continue;
+      }
       const double x = a[i], y = b[i], e = x - y;
       ab += x * y, aa += x * x, bb += y * y, ee += e * e;
       max_abs = std::max(max_abs, std::fabs(e));
@@ -131,6 +138,19 @@ std::vector<ModelTensor> model_tensors(const ModelFile& m) {
   return out;
 }
 
+// The reference must be the fp32 model: the per-layer probe runs its Linears in fp32 (an
+// int8 or bf16 --ref has no fp32 weights to run: it crashed on a null weight pointer).
+Status check_fp32_reference(const ModelFile& ref, const std::string& path) {
+  for (uint32_t i = 0; i < ref.n_tensors; ++i) {
+    const DtmTensor& t = ref.table[i];
+    if (static_cast<DType>(t.dtype) != DType::kF32)
+      return make_status(StatusCode::kInvalidArgument,
+                         "--ref %s is not an fp32 model (tensor '%s' is %s): give the fp32 model as --ref", path.c_str(),
+                         t.name, dtype_name(static_cast<DType>(t.dtype)));
+  }
+  return Status::Ok();
+}
+
 struct RunResult {
   std::vector<std::string> names;
   std::vector<std::vector<float>> stages;  // per frame × stage, concatenated per stage
@@ -169,7 +189,8 @@ Status run_frames(const ModelFile& model, const Rig& rig, const std::vector<std:
 
 void json_stats(JsonWriter* j, const ErrStats& s) {
   j->begin_object().field("cosine", s.cosine()).field("sqnr_db", s.sqnr_db()).field("max_abs_err", s.max_abs);
-  j->field("n", s.n).end_object();
+  j->field("n", s.n).field("ref_non_finite", s.ref_non_finite).field("quantised_non_finite", s.q_non_finite);
+  j->end_object();
 }
 
 struct Args {
@@ -184,12 +205,12 @@ struct Args {
 
 int parse_args(int argc, char** argv, Args* a) {
   Cli cli("dt-accuracy", "How much a quantised model trades: per stage and per layer against the fp32 model.");
-  cli.text("--ref", &a->ref_path, "FP32.dtm", "the fp32 reference model").required();
+  cli.input_file("--ref", &a->ref_path, "FP32.dtm", "the fp32 reference model").required();
   cli.model(&a->model_path, "the quantised model").required();
   cli.rig(&a->rig_path);
   cli.number("--frames", &a->n_frames, 1, 100000, "synthetic frames");
   cli.number("--frame-seed", &a->frame_seed, uint64_t{0}, UINT64_MAX, "seed of the first synthetic frame");
-  cli.list("--inputs", &a->frame_files, "A,B,...", "input frame sets instead of synthetic frames");
+  cli.input_list("--inputs", &a->frame_files, "A,B,...", "input frame sets instead of synthetic frames");
   cli.number("--min-cosine", &a->min_cos, -1.0, 1.0, "pass: scene-token cosine at least this");
   cli.number("--min-sqnr", &a->min_sqnr, -1000.0, 1000.0, "pass: scene-token SQNR (dB) at least this");
   cli.number("--max-abs-err", &a->max_abs, -1.0, 1e30, "pass: scene-token max |error| at most this (-1: no limit)");
@@ -217,9 +238,9 @@ int parse_task_args(int argc, char** argv, TaskEvalArgs* a) {
   a->rig_path = default_rig_path();
   cli.flag("--tasks", &tasks, "task metrics mode").required();
   cli.text("--data", &a->data, "DIR", "dt-synth directory with heldout/ and train/").required();
-  cli.texts("--model", &a->models, "MODEL.dtm", "runtime model file (.dtm) to evaluate (repeatable)");
+  cli.input_files("--model", &a->models, "MODEL.dtm", "runtime model file (.dtm) to evaluate (repeatable)");
   cli.texts("--name", &a->names, "NAME", "row name of each --model, in order (default: the file name)");
-  cli.texts("--rows", &a->rows_files, "ROWS.json", "JSON with extra \"rows\" (tools/train/evaluate.py), repeatable");
+  cli.input_files("--rows", &a->rows_files, "ROWS.json", "JSON with extra \"rows\" (tools/train/evaluate.py), repeatable");
   cli.number("--scenes", &a->scenes, size_t{0}, size_t{1} << 30, "held-out samples to use (0: all)");
   cli.number("--baseline-scenes", &a->baseline_scenes, size_t{0}, size_t{1} << 30,
              "training samples for the baselines (0: none)");
@@ -245,13 +266,16 @@ int main(int argc, char** argv) {
   const int64_t layer_rows = args.layer_rows;
   HostModel ref_m, q_m;
   Status s = load_model(ref_path, &ref_m);
+  if (s.ok()) s = check_fp32_reference(ref_m.file, ref_path);
+  if (s.ok()) s = check_finite_weights(ref_m.file, ref_path);
   if (s.ok()) s = load_model(model_path, &q_m);
+  if (s.ok()) s = check_finite_weights(q_m.file, model_path);
   if (!s.ok()) return fail(s);
   if (std::memcmp(&ref_m.file.config, &q_m.file.config, sizeof(ModelConfig)) != 0)
     return fail(make_status(StatusCode::kInvalidArgument, "the two models have different configs"));
   Rig rig;
-  if (!(s = load_rig_file(rig_path, &rig)).ok()) return fail(s);
   const ModelConfig& cfg = ref_m.file.config;
+  if (!(s = load_rig_file(rig_path, &rig)).ok() || !(s = check_rig_for_model(rig, cfg)).ok()) return fail(s);
   std::vector<std::vector<float>> frames;
   if (!args.frame_files.empty()) s = load_frames(args.frame_files, cfg, &frames);
   else s = synthetic_frames(rig, cfg, args.frame_seed, args.n_frames, &frames);
@@ -376,6 +400,13 @@ int main(int argc, char** argv) {
     if (stage[i].sqnr_db() < worst_sqnr) worst_sqnr = stage[i].sqnr_db(), worst_head = names[i];
     pass = pass && stage[i].cosine() >= min_cos && stage[i].sqnr_db() >= min_sqnr;
   }
+  for (size_t i = 0; i < names.size(); ++i)
+    if (stage[i].ref_non_finite || stage[i].q_non_finite) {
+      std::printf("\nstage %s: %llu non-finite (NaN/Inf) values from the fp32 reference, %llu from the quantised "
+                  "model: FAIL\n", names[i].c_str(), static_cast<unsigned long long>(stage[i].ref_non_finite),
+                  static_cast<unsigned long long>(stage[i].q_non_finite));
+      pass = false;
+    }
   std::vector<std::string> suggest;
   if (!sens.empty()) {
     // Layers that alone cost more than a tenth of the noise budget.
