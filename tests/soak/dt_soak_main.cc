@@ -7,7 +7,6 @@
 // With --drivetok, the same through the whole drivetok program with faults injected on a
 // schedule and every set checked against a fault-free rerun (tests/soak/drivetok_soak.h):
 //   dt-soak --drivetok MODEL.dtm RIG.json FRAMES
-#include <fcntl.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -27,19 +26,6 @@ using namespace dtrt;
 
 namespace {
 
-// Resident pages in KiB, read with plain syscalls into a stack buffer (no heap).
-long rss_kib() {
-  char buf[128];
-  const int fd = open("/proc/self/statm", O_RDONLY);
-  if (fd < 0) return -1;
-  const ssize_t n = read(fd, buf, sizeof buf - 1);
-  close(fd);
-  if (n <= 0) return -1;
-  buf[n] = 0;
-  long size = 0, resident = 0;
-  if (std::sscanf(buf, "%ld %ld", &size, &resident) != 2) return -1;
-  return resident * (sysconf(_SC_PAGESIZE) / 1024);
-}
 
 uint64_t hash_tokens(const TensorView& t) {
   return fnv1a64(static_cast<const uint8_t*>(t.data), t.nbytes());
@@ -158,11 +144,11 @@ int main(int argc, char** argv) {
   const long warmup = frames < 20 ? 1 : frames / 4;  // first-touch and lazy kernel mappings settle first
   // The first RSS read itself touches libc pages (sscanf's tables): take it once before
   // measuring, or those pages show up as growth.
-  (void)rss_kib();
+  (void)soak::rss_kib_now();
   const double t0 = now_seconds();
   heap_counting(true);
   for (long f = 0; f < frames; ++f) {
-    if (f == warmup) rss_start = rss_kib();
+    if (f == warmup) rss_start = soak::rss_kib_now();
     const int k = static_cast<int>(f & 1);
     std::memcpy(in.data, inputs[k].data(), in.nbytes());
     if (!(s = ht.pipe->run()).ok()) break;
@@ -171,7 +157,7 @@ int main(int argc, char** argv) {
     else if (h != first_hash[k]) ++mismatches;
   }
   const long heap_calls = heap_counting(false);
-  const long rss_end = rss_kib();
+  const long rss_end = soak::rss_kib_now();
   const double secs = now_seconds() - t0;
   if (!s.ok()) {
     std::fprintf(stderr, "soak: %s\n", s.message);
