@@ -1,6 +1,6 @@
 // The model configuration: every size the graph, the planner and the weight table
 // derive from. Stored verbatim in the .dtm file (docs/formats.md); the numbers of the
-// presets are those of DESIGN.md §2 and docs/model.md.
+// presets are those of docs/model.md.
 #pragma once
 #include <cstdint>
 

@@ -18,7 +18,7 @@ void scale_intrinsics(const double K[9], uint32_t src_w, uint32_t src_h, uint32_
 // image size to the model input size (scale_intrinsics).
 void camera_lidar2img(const RigCamera& cam, uint32_t img_w, uint32_t img_h, double out[16]);
 
-// BEV cell centre in metres (DESIGN.md §3).
+// BEV cell centre in metres (docs/model.md §3).
 void bev_cell_centre(const ModelConfig& cfg, uint32_t h, uint32_t w, double* x, double* y);
 // Height of pillar anchor k in metres: BEVFormer's linspace(0.5, H − 0.5, Z)/H over the z
 // range of height H metres (docs/model.md §3).

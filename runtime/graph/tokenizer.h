@@ -1,5 +1,5 @@
 // The fp32 scene tokenizer: six images in, a 32×32×c_tok scene-token buffer out
-// (DESIGN.md §1, docs/model.md). The graph is a fixed list of coarse nodes built from
+// (docs/model.md, docs/architecture.md). The graph is a fixed list of coarse nodes built from
 // the config; every intermediate tensor and every node's scratch is a buffer with a
 // lifetime in node steps, placed by the static planner into the caller's arena.
 //
@@ -85,7 +85,7 @@ class Tokenizer {
   TensorView input() const;         // [n_cams, 3, img_h, img_w]; fill before every run()
   // camera_valid: bit c set when camera c delivered this frame. A camera whose bit is clear
   // is dropped from the visibility mask for this frame: no cell samples it, and the cells
-  // it saw are averaged over the cameras that remain (DESIGN.md §1, frame sync).
+  // it saw are averaged over the cameras that remain (docs/cameras.md, frame sync).
   Status run(uint32_t camera_valid = 0xffffffffu);
   TensorView scene_tokens() const;  // [32, 32, c_tok]; valid until the next run()
 

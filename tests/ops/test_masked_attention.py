@@ -3,7 +3,7 @@
 
     /usr/bin/python3 tests/ops/test_masked_attention.py [--dt-op build/bin/dt-op] [--filter SUBSTR]
 
-Contract (tools/dt_op_main.cc, DESIGN.md §3): inputs q, k, v f32 [heads, N, head_dim], mask u8
+Contract (tools/dt_op_main.cc, docs/model.md §6): inputs q, k, v f32 [heads, N, head_dim], mask u8
 [Nq, Nk] (1 = may attend), optional tile i64 [2]; outputs out f32 [heads, Nq, head_dim] =
 softmax(q k^T / sqrt(head_dim)) v with masked weights exactly 0 and zero rows where nothing is
 allowed, and tiles i64 [3] (tile pairs summarised none / all / mixed). The reference runs in

@@ -1,5 +1,5 @@
 // Tokenizer::run(camera_valid): a camera whose bit is clear is dropped from the spatial
-// cross-attention for that frame (frame sync, DESIGN.md §1). Tested by what that must
+// cross-attention for that frame (frame sync, docs/cameras.md). Tested by what that must
 // imply: the tokens no longer depend on that camera's image at all, they do differ from
 // the all-valid tokens, and with every bit set they equal the default run() bit for bit.
 #include <gtest/gtest.h>

@@ -25,7 +25,7 @@ ModelConfig preset(const char* name) {
 struct Row {
   const char* name;
   uint32_t img_h, img_w, d, depth, heads, out0, out1, out2, C, bev, enc, p, c_tok;
-  uint32_t dec_blocks, dec_dim, dec_heads;  // DESIGN.md §2
+  uint32_t dec_blocks, dec_dim, dec_heads;  // docs/model.md, presets
 };
 const Row kRows[] = {
     {"tiny", 64, 176, 64, 4, 2, 0, 1, 3, 64, 64, 1, 2, 128, 2, 128, 4},

@@ -1,4 +1,4 @@
-"""Multi-scale deformable attention, as mmcv defines it (docs/model.md §4, DESIGN.md §3).
+"""Multi-scale deformable attention, as mmcv defines it (docs/model.md §4).
 
 `multi_scale_deformable_attn_pytorch` reproduces mmcv.ops.multi_scale_deform_attn's pure-PyTorch
 version operation for operation (same signature, layouts and grid_sample call):

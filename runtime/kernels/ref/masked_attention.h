@@ -8,7 +8,7 @@
 //                                and a fully visible tile reads no mask at all; only
 //                                "mixed" tiles test the mask element by element.
 //
-// Semantics (DESIGN.md §3, docs/model.md §6), both versions:
+// Semantics (docs/model.md §6), both versions:
 //   out[i, :] = Σ_j w_ij · v[j, :] / Σ_j w_ij,   w_ij = exp(s_ij − m_i) if mask(i, j) else 0,
 //   s_ij = scale · q[i]·k[j],  m_i = max over the allowed j of s_ij.
 // A masked pair gets weight exactly 0; a row that allows no key gives zeros, never NaN.

@@ -1,5 +1,5 @@
 // Reference multi-scale deformable attention (fp32, scalar), with the semantics of mmcv's
-// multi_scale_deformable_attn_pytorch (DESIGN.md §3):
+// multi_scale_deformable_attn_pytorch (docs/model.md §4):
 //   value [n_keys, heads, hd]: levels concatenated (level_start), each level row-major (y, x);
 //   loc   [nq, heads, L, P, 2]: (x, y) normalised to [0, 1] per level;
 //   aw    [nq, heads, L, P]:    attention weights (already softmaxed by the caller);
