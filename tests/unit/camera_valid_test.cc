@@ -29,14 +29,7 @@ void make(Rt* s) {
   ASSERT_TRUE(preset_config("tiny", &cfg));
   std::vector<ModelTensor> ts;
   for (const NamedTensor& t : make_seeded_weights(cfg, 5)) ts.push_back(to_model_tensor(t));
-  std::vector<uint8_t> bytes;
-  ASSERT_TRUE(serialize_model(cfg, ts, &bytes).ok());
-  s->model.bytes.storage.assign(bytes.size() + 64, 0);
-  const uintptr_t p = reinterpret_cast<uintptr_t>(s->model.bytes.storage.data());
-  s->model.bytes.data = s->model.bytes.storage.data() + (64 - p % 64) % 64;
-  s->model.bytes.size = bytes.size();
-  std::memcpy(s->model.bytes.data, bytes.data(), bytes.size());
-  ASSERT_TRUE(parse_model_file(s->model.bytes.data, bytes.size(), &s->model.file).ok());
+  ASSERT_TRUE(model_from_tensors(cfg, ts, &s->model).ok());
   ASSERT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &s->rig).ok());
   const Status st = make_pipeline(s->model.file, s->rig, PipelineOptions(), &s->ht);
   ASSERT_TRUE(st.ok()) << st.message;

@@ -117,15 +117,8 @@ TEST(VisibilityBorder, DroppedCameraEqualsACameraThatSeesNothing) {
   ASSERT_TRUE(preset_config("tiny", &cfg));
   std::vector<ModelTensor> ts;
   for (const NamedTensor& t : make_seeded_weights(cfg, 5)) ts.push_back(to_model_tensor(t));
-  std::vector<uint8_t> bytes;
-  ASSERT_TRUE(serialize_model(cfg, ts, &bytes).ok());
   HostModel model;
-  model.bytes.storage.assign(bytes.size() + 64, 0);
-  const uintptr_t a = reinterpret_cast<uintptr_t>(model.bytes.storage.data());
-  model.bytes.data = model.bytes.storage.data() + (64 - a % 64) % 64;
-  model.bytes.size = bytes.size();
-  std::memcpy(model.bytes.data, bytes.data(), bytes.size());
-  ASSERT_TRUE(parse_model_file(model.bytes.data, bytes.size(), &model.file).ok());
+  ASSERT_TRUE(model_from_tensors(cfg, ts, &model).ok());
   Rig rig, blind;
   ASSERT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &rig).ok());
   blind = rig;
