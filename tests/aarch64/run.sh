@@ -9,7 +9,7 @@
 # outputs, which must be bit-identical across every set that shares their definition
 # (fp32: all four arm sets; int8 and bf16 models: all but arm-bf16, whose BFDOT rounds the
 # activations of the bf16 Linears to bf16 — the int8 model keeps a few bf16 Linears — and
-# whose difference must stay below half the quantisation noise, as on x86). The whole unit suite runs under max
+# whose difference must stay below half the quantisation noise, as on x86). The unit suite (but its host-only suites) runs under max
 # (every arm set is tested there against the references, forced by name); the kernel-set
 # tests under the four other models (the golden, heap and bit-identity checks cover their
 # sets on the whole model). Checks run AARCH64_JOBS (default 2) at a time,
@@ -73,9 +73,13 @@ every_set_on_max() {  # each arm set forced by name on max, every precision
   echo "max: fp32, int8 and bf16 on arm-neon, arm-dotprod and arm-i8mm"
 }
 
-# All but the dropped-camera equivalence: three whole tiny runs, about 2.5 min under qemu,
-# of graph code with no kernel-set or architecture dependence (the x86 run makes it).
-add "max: unit tests (all)" q max "$abuild/test/dt-unit-tests" --gtest_filter='-VisibilityBorder.DroppedCamera*'
+# All but four suites that test host-side algorithms with no kernel-set or architecture
+# dependence, about 6 min under qemu together (the x86 run makes them): the dropped-camera
+# equivalence (three whole tiny runs of graph code), the outlier-stress quantisation study
+# (a host dt-quant algorithm; the int8 kernels it runs are tested by QuantModel.*), and the
+# synthetic world and its ground truth (host data generation, never on an ECU).
+host_only='VisibilityBorder.DroppedCamera*:QuantOutliers.*:SyntheticTruth.*:SyntheticScene.*'
+add "max: unit tests (all but host-only)" q max "$abuild/test/dt-unit-tests" --gtest_filter="-$host_only"
 for cpu in cortex-a53 cortex-a72 cortex-a76 neoverse-n1; do
   add "$cpu: kernel-set unit tests" q "$cpu" "$abuild/test/dt-unit-tests" --gtest_filter="$kernel_tests"
 done
