@@ -3,7 +3,7 @@
 
     /usr/bin/python3 tools/train/train.py --init INIT.safetensors --data DIR --out OUT.safetensors \
         [--steps N] [--lr LR] [--warmup W] [--seed S] [--no-mask] [--eval-every K] [--eval-scenes M]
-        [--log LOG.jsonl] [--threads T]
+        [--log LOG.jsonl] [--threads T] [--ema DECAY]
 
 INIT is any weights file with a config (dt-init's seeded weights): every tensor the reference
 needs is trained, with its name and shape, so the output goes straight into dt-quant. DIR holds
@@ -11,7 +11,9 @@ train/ and heldout/ (dt-synth). AdamW (β 0.9/0.999, weight decay 0.01 on matric
 warm-up then cosine decay to 5 % of LR, global gradient-norm clip 35 (the paper's), one sample
 (six cameras) per step, samples in a seeded random order. The log has one JSON object per line:
 {"step", "lr", "loss", "rgb", "depth", "sem", "occ", "seconds"} and, every K steps and at the
-end, {"eval": {metrics on M held-out scenes}}.
+end, {"eval": {metrics on M held-out scenes}}. With --ema DECAY the weights written (and
+evaluated) are an exponential moving average of the trained ones (Polyak averaging: it removes
+most of the step-to-step noise of one-sample steps; the raw weights only drive the optimiser).
 """
 import argparse
 import json
@@ -34,6 +36,12 @@ def to_torch(t):
             "occupancy": torch.from_numpy(t["occupancy"].astype(np.int64))}
 
 
+@torch.no_grad()
+def update_ema(ema, W, decay):
+    for k, v in W.items():
+        ema[k].mul_(decay).add_(v.detach(), alpha=1.0 - decay)
+
+
 def train(a, log):
     torch.manual_seed(a.seed)
     np.random.seed(a.seed)
@@ -46,6 +54,7 @@ def train(a, log):
     g = M.Geometry(cfg, json.loads(meta["rig"]), mask=not a.no_mask)
     opt = torch.optim.AdamW(M.parameter_groups(W, 0.01), lr=a.lr, betas=(0.9, 0.999))
     gen = torch.Generator().manual_seed(a.seed)
+    ema = {k: v.detach().clone() for k, v in W.items()} if a.ema else None
     rng = np.random.RandomState(a.seed)
     order = []
     t0 = time.time()
@@ -63,16 +72,20 @@ def train(a, log):
         loss.backward()
         torch.nn.utils.clip_grad_norm_(list(W.values()), 35.0)
         opt.step()
+        if ema is not None:
+            update_ema(ema, W, a.ema)
         rec = {"step": step, "lr": lr, "loss": float(loss), **parts, "seconds": round(time.time() - t0, 1)}
         log(rec)
         if a.eval_every and (step + 1) % a.eval_every == 0 and step + 1 < a.steps:
-            log({"step": step, "eval": E.evaluate(W, cfg, g, held_files)})
+            log({"step": step, "eval": E.evaluate(ema or W, cfg, g, held_files)})
+    if ema is not None:
+        W = ema
     final = None
     if held_files:
         final = E.evaluate(W, cfg, g, held_files)
         log({"step": a.steps - 1, "eval": final, "seconds": round(time.time() - t0, 1)})
     M.save_weights(a.out, W, cfg, {"trained_steps": str(a.steps), "mask": str(not a.no_mask).lower(),
-                                   "seed": str(a.seed)})
+                                   "seed": str(a.seed), "ema": str(a.ema)})
     return final
 
 
@@ -90,9 +103,10 @@ def main(argv=None):
     ap.add_argument("--eval-scenes", type=int, default=8, help="held-out scenes evaluated (0: none)")
     ap.add_argument("--log", default=None)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--ema", type=float, default=0.0, help="write an EMA of the weights with this decay (0: off)")
     a = ap.parse_args(argv)
-    if a.steps < 1 or a.lr <= 0 or a.warmup < 1:
-        print("train: --steps and --warmup must be >= 1, --lr > 0", file=sys.stderr)
+    if a.steps < 1 or a.lr <= 0 or a.warmup < 1 or not 0.0 <= a.ema < 1.0:
+        print("train: --steps and --warmup must be >= 1, --lr > 0, 0 <= --ema < 1", file=sys.stderr)
         return 2
     torch.set_num_threads(a.threads)
     logf = open(a.log, "w") if a.log else None
