@@ -47,7 +47,20 @@ def main():
         q = subprocess.run([f"{build}/bin/dt-quant", "--precision", "fp32", f"{d}/out.safetensors", "-o", f"{d}/m.dtm"],
                            capture_output=True, text=True)
         check("dt-quant reads the trained weights", q.returncode == 0, f"exit {q.returncode}: {q.stderr.strip()[-160:]}")
+        check_ema(d)
     return finish("train")
+
+
+def check_ema(d):
+    """--ema: the written weights are decay·average + (1 − decay)·new at every step; 1 is refused."""
+    import torch
+    ema = {"w": torch.tensor([1.0, -2.0])}
+    T.update_ema(ema, {"w": torch.tensor([3.0, 2.0])}, 0.75)
+    check("EMA update: 0.75·[1, −2] + 0.25·[3, 2] = [1.5, −1]", torch.allclose(ema["w"], torch.tensor([1.5, -1.0])),
+          f"{ema['w'].tolist()}")
+    rc = T.main(["--init", f"{d}/init.safetensors", "--data", f"{d}/data", "--out", f"{d}/x.safetensors", "--ema", "1"])
+    check("--ema 1 is refused (a decay of 1 never learns)", rc == 2 and not os.path.exists(f"{d}/x.safetensors"),
+          f"exit {rc}")
 
 
 if __name__ == "__main__":
