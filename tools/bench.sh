@@ -59,7 +59,7 @@ ls -l "$out"/*.dtm | awk '{print $5 " bytes " $9}'
 # (instructions per cycle and GOP/s per multiply-add instruction), a gauge of the load
 # during its run, and the summary is one table with each run's roofline fraction.
 peer() {  # peer N: one PyTorch run into peer_N.json
-  bench "PyTorch reference peer $1 (fp32, OpenBLAS)" \
+  bench "PyTorch peer $1 (eager fp32, TorchScript+oneDNN, bf16 autocast, int8 dynamic)" \
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /usr/bin/python3 tools/bench_peer.py --weights "$out/$preset.safetensors" \
     --rig "$rig" --inputs "$out/${preset}_in.safetensors" --threads "$threads" --repeat 2 --json "$out/peer_$1.json"
 }
@@ -77,7 +77,15 @@ import json, sys
 out = sys.argv[1]
 peers = [json.load(open(f"{out}/peer_{i}.json")) for i in range(4)]
 runs = ", ".join("%.2f s" % p["forward_s"] for p in peers)
-print(f"  PyTorch tokenize runs: {runs}")
+print(f"  PyTorch tokenize runs (the fastest path each time): {runs}")
+for name in peers[0].get("paths", {}):  # the four PyTorch paths, the median over the four peer runs
+    got = [p["paths"][name] for p in peers if "error" not in p["paths"].get(name, {"error": 1})]
+    if not got:
+        print(f"    {name:19s} failed: {peers[0]['paths'][name].get('error', '?')}")
+        continue
+    med = lambda k: sorted(g[k] for g in got)[len(got) // 2]
+    print(f"    {name:19s} tokenize {med('forward_s'):7.3f} s  ViT {med('vit_s'):7.3f} s  "
+          f"(error vs eager fp32: {med('forward_rel_err'):.1e} / {med('vit_rel_err'):.1e})")
 print(f"  {'model':5s} {'frame s (min-max)':>22s} {'GOP/s':>7s} {'roofline':>8s} {'vs PyTorch':>10s} "
       f"{'MSDA ms':>8s} {'vs PyTorch':>10s} {'int8 GEMM 1t':>13s} {'of peak':>7s} {'suspect':>7s}")
 for i, prec in enumerate(["fp32", "bf16", "int8"]):

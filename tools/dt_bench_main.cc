@@ -434,7 +434,8 @@ int main(int argc, char** argv) {
       double vit_ours = 0;
       for (const char* k : {"patch_embed", "vit_block", "vit_tap"})
         if (stage.count(k)) vit_ours += stage[k].time.median;
-      std::printf("\nPyTorch reference (fp32, OpenBLAS, %g threads): tokenize %.3f s, ViT %.3f s, MSDA pass %.3f s\n",
+      std::printf("\nPyTorch, the fastest of its four CPU paths (tools/bench_peer.py, %g threads): tokenize %.3f s, "
+                  "ViT %.3f s, MSDA pass %.3f s\n",
                   peer["threads"], peer["forward_s"], peer["vit_s"], peer["msda_ca_s"]);
       std::printf("speed-up vs PyTorch: tokenize %.2fx, ViT %.2fx, MSDA pass %.1fx\n", peer["forward_s"] / frame,
                   peer["vit_s"] / vit_ours, peer["msda_ca_s"] / msda_s);
