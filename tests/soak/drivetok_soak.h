@@ -22,10 +22,13 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <condition_variable>
 #include <cstdio>
 #include <cstring>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "firmware/camera_chain.h"
@@ -177,26 +180,79 @@ struct Reference {
   HostPipeline pipe;
 };
 
-// The ring sink, checking every published set against the rerun and the schedule.
+// The ring sink, checking every published set against the rerun and the schedule. The
+// rerun runs on a thread of its own, overlapping drivetok's next set (about half the soak's
+// work): publish() copies the tokens into one of kSlots buffers made at start-up (waiting
+// while all are full, so the rerun never falls more than kSlots sets behind) and the
+// checker thread takes them in order. Nothing is allocated per set; close() (or the
+// destructor) lets the checker finish every queued set before the counts are read.
 class CheckingSink final : public TokenSink {
  public:
+  static constexpr int kSlots = 4;
   CheckingSink(std::unique_ptr<TokenSink> inner, Reference* ref, long frames, SinkCounts* n)
-      : inner_(std::move(inner)), ref_(ref), warmup_(frames / 4), n_(n) {}
+      : inner_(std::move(inner)), ref_(ref), warmup_(frames / 4), n_(n) {
+    const size_t bytes = ref_->pipe.pipe->scene_tokens().nbytes();
+    for (Slot& s : slots_) s.tokens.assign(bytes, 0);
+    checker_ = std::thread([this] { check_loop(); });
+  }
+  ~CheckingSink() override { finish(); }
   Status publish(const TokenFileHeader& h, const void* payload) override {
     const long f = static_cast<long>(h.frame_id);
     ++n_->published;
     if (h.camera_valid != expected_mask(f) && n_->mask_mismatches++ < 5)
       std::fprintf(stderr, "soak: set %ld mask 0x%x, expected 0x%x\n", f, h.camera_valid, expected_mask(f));
-    if (!rerun(f, h.camera_valid, payload) && n_->token_mismatches++ < 5)
-      std::fprintf(stderr, "soak: set %ld: tokens differ from the fault-free rerun\n", f);
+    queue_rerun(f, h.camera_valid, payload);
     if (f >= warmup_ && n_->rss_start < 0) n_->rss_start = rss_kib_now();
     n_->rss_end = rss_kib_now();
     return inner_->publish(h, payload);
   }
-  void close() override { inner_->close(); }
+  void close() override {
+    finish();
+    inner_->close();
+  }
   void describe(char* buf, size_t n) const override { inner_->describe(buf, n); }
 
  private:
+  struct Slot {
+    long f = 0;
+    uint32_t valid = 0;
+    std::vector<uint8_t> tokens;
+  };
+
+  void queue_rerun(long f, uint32_t valid, const void* payload) {
+    std::unique_lock<std::mutex> lock(mu_);
+    space_.wait(lock, [this] { return queued_ < kSlots; });
+    Slot& s = slots_[(head_ + queued_) % kSlots];
+    s.f = f, s.valid = valid;
+    std::memcpy(s.tokens.data(), payload, s.tokens.size());
+    ++queued_;
+    work_.notify_one();
+  }
+  void check_loop() {
+    for (;;) {
+      std::unique_lock<std::mutex> lock(mu_);
+      work_.wait(lock, [this] { return queued_ > 0 || done_; });
+      if (queued_ == 0) return;  // done and drained
+      Slot& s = slots_[head_];
+      lock.unlock();  // the slot is the checker's until it is released below
+      const bool same = rerun(s.f, s.valid, s.tokens.data());
+      lock.lock();
+      if (!same && n_->token_mismatches++ < 5)
+        std::fprintf(stderr, "soak: set %ld: tokens differ from the fault-free rerun\n", s.f);
+      head_ = (head_ + 1) % kSlots, --queued_;
+      space_.notify_one();
+    }
+  }
+  void finish() {
+    if (!checker_.joinable()) return;
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      done_ = true;
+    }
+    work_.notify_one();
+    checker_.join();
+  }
+
   bool rerun(long f, uint32_t valid, const void* payload) {
     float* input = ref_->pipe.pipe->input().f32();
     const ModelConfig& cfg = ref_->model.file.config;
@@ -221,6 +277,12 @@ class CheckingSink final : public TokenSink {
   Reference* ref_;
   long warmup_;
   SinkCounts* n_;
+  Slot slots_[kSlots];
+  int head_ = 0, queued_ = 0;  // the oldest queued slot and how many are queued (under mu_)
+  bool done_ = false;
+  std::mutex mu_;
+  std::condition_variable work_, space_;
+  std::thread checker_;
 };
 
 struct Soak {
