@@ -211,6 +211,17 @@ $(BUILD)/obj/host/png.o $(BUILD)/obj/tests/unit/decoder_png_test.o: CXXFLAGS += 
 LDLIBS += -Wl,--as-needed $(PNG_LIBS)
 endif
 
+# libjpeg-turbo's TurboJPEG API (Debian's libturbojpeg0-dev) for host/jpeg.cc on host builds
+# where pkg-config finds it; elsewhere (the aarch64 cross build) the JPEG calls say the build
+# has no decoder.
+ifeq ($(CROSS),)
+TURBOJPEG_LIBS := $(shell pkg-config --libs libturbojpeg 2>/dev/null)
+endif
+ifneq ($(TURBOJPEG_LIBS),)
+$(BUILD)/obj/host/jpeg.o: CXXFLAGS += -DDT_HAVE_TURBOJPEG
+LDLIBS += $(TURBOJPEG_LIBS)
+endif
+
 # GoogleTest: the system library on the host; built from Debian's sources (/usr/src/googletest)
 # with the cross compiler for a cross build.
 ifneq ($(CROSS),)

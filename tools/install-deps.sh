@@ -8,6 +8,9 @@ pkgs=(g++ clang make binutils libeigen3-dev libgtest-dev googletest libcli11-dev
 # writes the compressed PNGs of dt-vis (host/png.h), found with pkg-config.
 # universal-ctags measures function lengths (tests/lib/check_function_length.sh).
 pkgs+=(libcli11-dev libpng-dev pkg-config universal-ctags)
+# JPEG: libjpeg-turbo's TurboJPEG API decodes nuScenes-layout camera images and encodes the
+# generated fixture (host/jpeg.h, docs/datasets.md).
+pkgs+=(libturbojpeg0-dev)
 # Camera tests (tests/camera, tests/vivid): OpenCV as the preprocessing reference, libcamera
 # for the libcamera source, and Debian's kernel under qemu with vivid (and vimc, built from
 # linux-source against linux-headers) plus what makes the VM image.
