@@ -153,8 +153,11 @@ std::string calibrated_sensor_table(const Layout& L) {
       const RigCamera& cam = L.rig.cams[c];
       double K[9];
       scale_intrinsics(cam.K, cam.width, cam.height, L.p.width, L.p.height, K);
+      // nuScenes calibrates per log: scene s's cameras sit 2 mm·s higher, so a reader sees a
+      // new rig per scene (scene 0 is the rig file exactly).
+      const double t[3] = {cam.translation[0], cam.translation[1], cam.translation[2] + 0.002 * s};
       j.begin_object().field("token", L.tok(kCalib, s, c)).field("sensor_token", L.tok(kSensor, c));
-      vec(j, "translation", cam.translation, 3);
+      vec(j, "translation", t, 3);
       vec(j, "rotation", cam.rotation, 4).key("camera_intrinsic").begin_array();
       for (int r = 0; r < 3; ++r) {
         j.begin_array();
