@@ -286,10 +286,13 @@ void ShmRingReader::close() {
 }
 
 // A consistent copy of frame set k must also agree with the ring it came from: the slot
-// says it holds k, and its token header describes exactly payload_bytes_ of tokens.
+// says it holds k, and its token header describes exactly payload_bytes_ of tokens. A slot
+// carries the 64-byte header only (version 1 or 2, never a file's provenance block).
 Status ShmRingReader::check_copy(uint64_t k, uint64_t frame_index, const uint8_t* out) const {
   TokenFileHeader h;
-  const Status s = decode_token_header(out, kTokenHeaderBytes, &h);
+  Status s = decode_token_header(out, kTokenHeaderBytes, &h);
+  if (s.ok() && h.header_bytes != kTokenHeaderBytes)
+    s = make_status(StatusCode::kInvalidArgument, "a ring slot holds a %u-byte header", h.header_bytes);
   if (frame_index != k || !s.ok() || token_payload_bytes(h) != payload_bytes_)
     return make_status(StatusCode::kInvalidArgument, "ring: frame set %llu: the slot holds frame %llu with %zu payload "
                        "bytes, the ring's header says %u (%s)", static_cast<unsigned long long>(k),

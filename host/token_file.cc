@@ -12,24 +12,28 @@ namespace dtrt {
 #define TOK_ERR(code, ...) make_status(code, "token file: " __VA_ARGS__)
 
 Status parse_token_file(const uint8_t* bytes, size_t size, TokenFileHeader* header, std::vector<uint8_t>* data,
-                        uint32_t expect_channels) {
+                        uint32_t expect_channels, TokenProvenance* provenance) {
   if (!header) return TOK_ERR(StatusCode::kInvalidArgument, "null header output");
   TokenFileHeader h;
   DTRT_RETURN_IF_ERROR(decode_token_header(bytes, size, &h));
   if (expect_channels && h.channels != expect_channels)
     return TOK_ERR(StatusCode::kShapeMismatch, "channels %u, expected %u", h.channels, expect_channels);
   const size_t payload = token_payload_bytes(h);
-  const size_t want = kTokenHeaderBytes + payload;
+  const size_t want = h.header_bytes + payload;
   if (size < want)
     return TOK_ERR(StatusCode::kInvalidArgument,
-                   "truncated: %zu bytes, header says %u + %ux%ux%u %s = %zu", size, kTokenHeaderBytes, h.grid_h,
+                   "truncated: %zu bytes, header says %u + %ux%ux%u %s = %zu", size, h.header_bytes, h.grid_h,
                    h.grid_w, h.channels, dtype_traits(static_cast<DType>(h.dtype)).name, want);
   if (size > want)
     return TOK_ERR(StatusCode::kInvalidArgument, "extra bytes after the %ux%ux%u %s tokens (expected %zu bytes)",
                    h.grid_h, h.grid_w, h.channels, dtype_traits(static_cast<DType>(h.dtype)).name, want);
+  TokenProvenance prov;
+  if (h.version >= kTokenProvenanceVersion)
+    DTRT_RETURN_IF_ERROR(decode_token_provenance(bytes + kTokenHeaderBytes, size - kTokenHeaderBytes, h.camera_valid, &prov));
+  if (provenance) *provenance = prov;
   if (data) {
     try {
-      data->assign(bytes + kTokenHeaderBytes, bytes + want);
+      data->assign(bytes + h.header_bytes, bytes + want);
     } catch (const std::exception& e) {
       return TOK_ERR(StatusCode::kInternal, "%s", e.what());
     }
@@ -49,7 +53,7 @@ Status with_path(const Status& st, const std::string& path) {
 }  // namespace
 
 Status read_token_file(const std::string& path, TokenFileHeader* header, std::vector<uint8_t>* data,
-                       uint32_t expect_channels) {
+                       uint32_t expect_channels, TokenProvenance* provenance) {
   if (!header) return TOK_ERR(StatusCode::kInvalidArgument, "null header output");
   FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) return TOK_ERR(StatusCode::kIoError, "cannot open %s: %s", path.c_str(), std::strerror(errno));
@@ -61,10 +65,10 @@ Status read_token_file(const std::string& path, TokenFileHeader* header, std::ve
     TokenFileHeader h;
     st = decode_token_header(bytes.data(), got, &h);
     if (st.ok()) {
-      const size_t payload = token_payload_bytes(h);
-      bytes.resize(kTokenHeaderBytes + payload + 1);  // one more byte to detect trailing data
-      got += std::fread(bytes.data() + kTokenHeaderBytes, 1, payload + 1, f);
-      st = parse_token_file(bytes.data(), got, header, data, expect_channels);
+      const size_t rest = h.header_bytes - kTokenHeaderBytes + token_payload_bytes(h);
+      bytes.resize(kTokenHeaderBytes + rest + 1);  // one more byte to detect trailing data
+      got += std::fread(bytes.data() + kTokenHeaderBytes, 1, rest + 1, f);
+      st = parse_token_file(bytes.data(), got, header, data, expect_channels, provenance);
     }
     if (std::ferror(f)) st = TOK_ERR(StatusCode::kIoError, "read error");
   } catch (const std::exception& e) {
@@ -74,33 +78,48 @@ Status read_token_file(const std::string& path, TokenFileHeader* header, std::ve
   return with_path(st, path);
 }
 
-Status write_token_file(const std::string& path, const TokenFileHeader& header, const void* data) {
-  DTRT_RETURN_IF_ERROR(validate_token_header(header));
-  if (!data) return TOK_ERR(StatusCode::kInvalidArgument, "null data");
+Status encode_token_file(const TokenFileHeader& header, const void* data, const TokenProvenance* provenance,
+                         std::vector<uint8_t>* out) {
+  TokenFileHeader h = header;
+  if (provenance) {
+    mark_token_provenance(&h);
+    DTRT_RETURN_IF_ERROR(validate_token_provenance(*provenance, h.camera_valid));
+  }
+  DTRT_RETURN_IF_ERROR(validate_token_header(h));
+  if (!data || !out) return TOK_ERR(StatusCode::kInvalidArgument, "null data");
+  if (h.version >= kTokenProvenanceVersion && !provenance)
+    return TOK_ERR(StatusCode::kInvalidArgument, "version %u needs its provenance block", h.version);
   try {
-    const size_t payload = token_payload_bytes(header);
-    uint8_t head[kTokenHeaderBytes];
-    encode_token_header(header, head);
-    const std::string tmp = path + ".tmp";
-    FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (!f) return TOK_ERR(StatusCode::kIoError, "cannot create %s: %s", tmp.c_str(), std::strerror(errno));
-    bool ok = std::fwrite(head, 1, sizeof head, f) == sizeof head;
-    ok = ok && std::fwrite(data, 1, payload, f) == payload;
-    if (std::fclose(f) != 0) ok = false;
-    if (!ok) {
-      std::remove(tmp.c_str());
-      return TOK_ERR(StatusCode::kIoError, "writing %s failed", tmp.c_str());
-    }
-    if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-      const int e = errno;
-      std::remove(tmp.c_str());
-      return TOK_ERR(StatusCode::kIoError, "renaming %s to %s failed: %s", tmp.c_str(), path.c_str(),
-                     std::strerror(e));
-    }
+    const size_t payload = token_payload_bytes(h);
+    out->assign(h.header_bytes + payload, 0);
+    encode_token_header(h, out->data());
+    if (provenance) encode_token_provenance(*provenance, out->data() + kTokenHeaderBytes);
+    std::memcpy(out->data() + h.header_bytes, data, payload);
     return Status::Ok();
   } catch (const std::exception& e) {
     return TOK_ERR(StatusCode::kInternal, "%s", e.what());
   }
+}
+
+Status write_token_file(const std::string& path, const TokenFileHeader& header, const void* data,
+                        const TokenProvenance* provenance) {
+  std::vector<uint8_t> bytes;
+  DTRT_RETURN_IF_ERROR(encode_token_file(header, data, provenance, &bytes));
+  const std::string tmp = path + ".tmp";
+  FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f) return TOK_ERR(StatusCode::kIoError, "cannot create %s: %s", tmp.c_str(), std::strerror(errno));
+  bool ok = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
+  if (std::fclose(f) != 0) ok = false;
+  if (!ok) {
+    std::remove(tmp.c_str());
+    return TOK_ERR(StatusCode::kIoError, "writing %s failed", tmp.c_str());
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int e = errno;
+    std::remove(tmp.c_str());
+    return TOK_ERR(StatusCode::kIoError, "renaming %s to %s failed: %s", tmp.c_str(), path.c_str(), std::strerror(e));
+  }
+  return Status::Ok();
 }
 
 }  // namespace dtrt

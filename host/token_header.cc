@@ -46,8 +46,9 @@ Status validate_token_header(const TokenFileHeader& h) {
   if (h.version < kTokenFileOldestVersion || h.version > kTokenFileVersion)
     return TOK_ERR(StatusCode::kUnsupported, "version %u, this reader supports versions %u to %u", h.version,
                    kTokenFileOldestVersion, kTokenFileVersion);
-  if (h.header_bytes != kTokenHeaderBytes)
-    return TOK_ERR(kBad, "header_bytes %u, must be %u", h.header_bytes, kTokenHeaderBytes);
+  const uint32_t want_bytes = h.version >= kTokenProvenanceVersion ? kTokenProvenanceHeaderBytes : kTokenHeaderBytes;
+  if (h.header_bytes != want_bytes)
+    return TOK_ERR(kBad, "header_bytes %u, must be %u in version %u", h.header_bytes, want_bytes, h.version);
   if (!dtype_is_valid(h.dtype)) return TOK_ERR(kBad, "unknown dtype %u", h.dtype);
   if (!token_dtype_supported(h.dtype))
     return TOK_ERR(StatusCode::kUnsupported, "dtype %s is not a token dtype (F32, BF16 or I8)",
@@ -120,6 +121,95 @@ Status decode_token_header(const uint8_t* bytes, size_t size, TokenFileHeader* o
   h.reserved = get32(bytes + 60);
   DTRT_RETURN_IF_ERROR(validate_token_header(h));
   *out = h;
+  return Status::Ok();
+}
+
+namespace {
+// NUL-terminated, non-empty, printable ASCII, zero after the NUL (so a file has one spelling).
+bool clean_text(const char* s, size_t n) {
+  size_t len = 0;
+  while (len < n && s[len]) {
+    if (s[len] < 0x20 || s[len] > 0x7e) return false;
+    ++len;
+  }
+  if (len == 0 || len == n) return false;
+  for (size_t i = len; i < n; ++i)
+    if (s[i]) return false;
+  return true;
+}
+bool all_zero(const void* p, size_t n) {
+  const uint8_t* b = static_cast<const uint8_t*>(p);
+  for (size_t i = 0; i < n; ++i)
+    if (b[i]) return false;
+  return true;
+}
+constexpr size_t kCamOffset = 144;  // within the block: after the four words, sample_id and the two hashes
+constexpr size_t kCamBytes = 40;
+}  // namespace
+
+const char* token_source_name(uint32_t s) {
+  static const char* const k[] = {"live", "recording", "dataset", "synthetic"};
+  return s < 4 ? k[s] : "?";
+}
+const char* token_clock_name(uint32_t c) { return c == 0 ? "monotonic" : c == 1 ? "unix-epoch" : "?"; }
+const char* model_precision_name(uint32_t p) {
+  static const char* const k[] = {"fp32", "bf16", "int8"};
+  return p < 3 ? k[p] : "?";
+}
+
+Status validate_token_provenance(const TokenProvenance& p, uint32_t camera_valid) {
+  const StatusCode kBad = StatusCode::kInvalidArgument;
+  if (p.source > 3) return TOK_ERR(kBad, "provenance: source %u unknown", p.source);
+  if (p.precision > 2) return TOK_ERR(kBad, "provenance: precision %u unknown", p.precision);
+  if (p.clock > 1) return TOK_ERR(kBad, "provenance: clock %u unknown", p.clock);
+  if (p.n_cams == 0 || p.n_cams > kMaxCams) return TOK_ERR(kBad, "provenance: n_cams %u out of range [1, %u]", p.n_cams, kMaxCams);
+  if (camera_valid >> p.n_cams)
+    return TOK_ERR(kBad, "provenance: camera_valid 0x%x names a camera at or above n_cams %u", camera_valid, p.n_cams);
+  if (!clean_text(p.sample_id, sizeof p.sample_id))
+    return TOK_ERR(kBad, "provenance: sample_id must be 1..63 printable ASCII characters");
+  for (uint32_t c = 0; c < kMaxCams; ++c) {
+    const ProvenanceCamera& k = p.cams[c];
+    if (c < p.n_cams && !clean_text(k.name, sizeof k.name))
+      return TOK_ERR(kBad, "provenance: camera %u name must be 1..31 printable ASCII characters", c);
+    if (c >= p.n_cams && (!all_zero(k.name, sizeof k.name) || k.timestamp_ns))
+      return TOK_ERR(kBad, "provenance: camera %u is beyond n_cams %u and must be zero", c, p.n_cams);
+  }
+  return Status::Ok();
+}
+
+void encode_token_provenance(const TokenProvenance& p, uint8_t out[kTokenProvenanceBytes]) {
+  std::memset(out, 0, kTokenProvenanceBytes);
+  put32(out, p.source);
+  put32(out + 4, p.n_cams);
+  put32(out + 8, p.precision);
+  put32(out + 12, p.clock);
+  std::memcpy(out + 16, p.sample_id, 64);
+  std::memcpy(out + 80, p.model_sha256, 32);
+  std::memcpy(out + 112, p.rig_sha256, 32);
+  for (uint32_t c = 0; c < kMaxCams; ++c) {
+    std::memcpy(out + kCamOffset + c * kCamBytes, p.cams[c].name, 32);
+    put64(out + kCamOffset + c * kCamBytes + 32, p.cams[c].timestamp_ns);
+  }
+}
+
+Status decode_token_provenance(const uint8_t* bytes, size_t size, uint32_t camera_valid, TokenProvenance* out) {
+  if (!out || !bytes) return TOK_ERR(StatusCode::kInvalidArgument, "null argument");
+  if (size < kTokenProvenanceBytes)
+    return TOK_ERR(StatusCode::kInvalidArgument, "truncated provenance: %zu bytes, need %u", size, kTokenProvenanceBytes);
+  TokenProvenance p;
+  p.source = get32(bytes), p.n_cams = get32(bytes + 4), p.precision = get32(bytes + 8), p.clock = get32(bytes + 12);
+  std::memcpy(p.sample_id, bytes + 16, 64);
+  std::memcpy(p.model_sha256, bytes + 80, 32);
+  std::memcpy(p.rig_sha256, bytes + 112, 32);
+  for (uint32_t c = 0; c < kMaxCams; ++c) {
+    std::memcpy(p.cams[c].name, bytes + kCamOffset + c * kCamBytes, 32);
+    p.cams[c].timestamp_ns = get64(bytes + kCamOffset + c * kCamBytes + 32);
+  }
+  const size_t used = kCamOffset + kMaxCams * kCamBytes;
+  if (!all_zero(bytes + used, kTokenProvenanceBytes - used))
+    return TOK_ERR(StatusCode::kInvalidArgument, "provenance: reserved bytes must be zero");
+  DTRT_RETURN_IF_ERROR(validate_token_provenance(p, camera_valid));
+  *out = p;
   return Status::Ok();
 }
 

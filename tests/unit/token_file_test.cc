@@ -125,8 +125,11 @@ TEST(TokenFile, WrongMagicAndVersion) {
   bad[7] = 'X';  // the NUL is part of the magic
   EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "bad magic"));
   bad = b;
-  bad[8] = 3;
-  EXPECT_TRUE(parse_fails(bad, StatusCode::kUnsupported, "version 3"));
+  bad[8] = 4;
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kUnsupported, "version 4"));
+  bad = b;
+  bad[8] = 3;  // version 3 has the provenance block: its header is 576 bytes, not 64
+  EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "header_bytes 64, must be 576"));
   bad = b;
   bad[8] = 0;
   EXPECT_TRUE(parse_fails(bad, StatusCode::kInvalidArgument, "version 0"));
@@ -247,6 +250,86 @@ TEST(TokenFile, FrameOkFlagAndVersionOneStillReads) {
   EXPECT_EQ(got.frame_ok, 1u);
   v1[56] = 1;  // reserved in version 1
   EXPECT_TRUE(parse_fails(v1, StatusCode::kInvalidArgument, "reserved"));
+}
+
+}  // namespace
+}  // namespace dtrt
+
+namespace dtrt {
+namespace {
+
+TokenProvenance six_camera_provenance() {
+  TokenProvenance p;
+  p.source = static_cast<uint32_t>(TokenSource::kDataset);
+  p.n_cams = 6;
+  p.precision = static_cast<uint32_t>(ModelPrecision::kI8);
+  p.clock = static_cast<uint32_t>(TokenClock::kUnixEpoch);
+  std::snprintf(p.sample_id, sizeof p.sample_id, "%s", "ca9a282c9e77460f8360f564131a8af5");
+  for (int i = 0; i < 32; ++i) p.model_sha256[i] = static_cast<uint8_t>(i), p.rig_sha256[i] = static_cast<uint8_t>(255 - i);
+  const char* names[6] = {"CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"};
+  for (int c = 0; c < 6; ++c) {
+    std::snprintf(p.cams[c].name, sizeof p.cams[c].name, "%s", names[c]);
+    p.cams[c].timestamp_ns = 1533151603512404000ull + static_cast<uint64_t>(c) * 8333000ull;
+  }
+  return p;
+}
+
+// Version 3: the 64-byte header, the 512-byte provenance block, then the payload; every
+// field comes back as written.
+TEST(TokenFile, ProvenanceRoundTrip) {
+  const TokenFileHeader h = f32_header(8);
+  const TokenProvenance p = six_camera_provenance();
+  std::vector<float> tokens(32 * 32 * 8);
+  for (size_t i = 0; i < tokens.size(); ++i) tokens[i] = static_cast<float>(i) * 0.25f;
+  Bytes b;
+  ASSERT_TRUE(encode_token_file(h, tokens.data(), &p, &b).ok());
+  ASSERT_EQ(b.size(), 576u + tokens.size() * 4);
+  EXPECT_EQ(b[8], 3);
+  EXPECT_EQ(b[12] | b[13] << 8, 576);
+  TokenFileHeader got;
+  TokenProvenance gp;
+  std::vector<uint8_t> data;
+  ASSERT_TRUE(parse_token_file(b.data(), b.size(), &got, &data, 8, &gp).ok());
+  EXPECT_EQ(got.version, 3u);
+  EXPECT_EQ(got.frame_id, h.frame_id);
+  EXPECT_EQ(std::memcmp(data.data(), tokens.data(), data.size()), 0);
+  EXPECT_EQ(std::memcmp(&gp, &p, sizeof p), 0);
+  // Old versions read with an empty provenance.
+  Bytes v2 = file_bytes(h, 32 * 32 * 8 * 4);
+  gp = p;
+  ASSERT_TRUE(parse_token_file(v2.data(), v2.size(), &got, nullptr, 0, &gp).ok());
+  EXPECT_EQ(got.version, 2u);
+  EXPECT_EQ(gp.n_cams, 0u);
+}
+
+TEST(TokenFile, ProvenanceHostileFields) {
+  const TokenFileHeader h = f32_header(8);
+  const std::vector<float> tokens(32 * 32 * 8, 0.0f);
+  Bytes good;
+  const TokenProvenance p = six_camera_provenance();
+  ASSERT_TRUE(encode_token_file(h, tokens.data(), &p, &good).ok());
+  Bytes b = good;
+  b.resize(64 + 100);
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "truncated"));
+  b = good, b[64 + 4] = 9;  // n_cams
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "n_cams 9"));
+  b = good, b[64 + 4] = 5;  // camera_valid 0x3f names camera 5, and camera 5 is not zero
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "n_cams 5"));
+  b = good, b[64 + 16] = 0;  // empty sample id
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "sample_id"));
+  b = good, b[64 + 16 + 3] = 0x07;  // a control character
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "sample_id"));
+  b = good, b[64 + 144 + 40 * 2 + 31] = 'x';  // camera 2's name without its NUL
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "camera 2 name"));
+  b = good, b[64 + 144 + 40 * 7 + 35] = 1;  // camera 7 (unused) has a timestamp
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "camera 7"));
+  b = good, b[64 + 511] = 1;
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "reserved"));
+  b = good, b[64] = 7;
+  EXPECT_TRUE(parse_fails(b, StatusCode::kInvalidArgument, "source 7"));
+  TokenProvenance bad = six_camera_provenance();
+  bad.clock = 2;
+  EXPECT_FALSE(encode_token_file(h, tokens.data(), &bad, &b).ok());
 }
 
 }  // namespace
