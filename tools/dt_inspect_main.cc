@@ -4,6 +4,8 @@
 //   dt-inspect --preset tiny|ecu|paper --plan          the plan of a preset, no file needed
 //   dt-inspect --plan-all                               arena, lower bound and ratio of every preset (--mode full: full mode)
 //   dt-inspect --preset NAME --weights-md               the weight list as a markdown table
+//   dt-inspect --tokens FILE.dtt                        a token file's header and provenance (version 3)
+//   dt-inspect --model MODEL.dtm also prints the file's SHA-256 and precision, as token files record them
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -11,8 +13,10 @@
 #include "host/cli.h"
 #include "host/config_json.h"
 #include "host/host_runtime.h"
+#include "host/provenance.h"
 #include "host/safetensors.h"
 #include "host/seeded_init.h"
+#include "host/token_file.h"
 #include "quant/convert.h"
 #include "runtime/graph/pipeline.h"
 
@@ -107,25 +111,57 @@ int print_plan(const ModelConfig& cfg, RunMode mode, bool buffers) {
   return 0;
 }
 
+void print_provenance(const TokenProvenance& p, uint32_t valid) {
+  std::printf("provenance: source %s, sample %s, clock %s\n", token_source_name(p.source), p.sample_id,
+              token_clock_name(p.clock));
+  std::printf("  model sha256 %s (%s)\n", sha256_text(p.model_sha256).c_str(), model_precision_name(p.precision));
+  std::printf("  rig sha256   %s\n", sha256_text(p.rig_sha256).c_str());
+  for (uint32_t c = 0; c < p.n_cams; ++c)
+    std::printf("  camera %u %-20s %s timestamp_ns %llu\n", c, p.cams[c].name, (valid >> c) & 1u ? "valid  " : "invalid",
+                static_cast<unsigned long long>(p.cams[c].timestamp_ns));
+}
+
+// A token file: the header, and the provenance of a version-3 file.
+int print_tokens(const std::string& path) {
+  TokenFileHeader h;
+  TokenProvenance p;
+  std::vector<uint8_t> data;
+  const Status s = read_token_file(path, &h, &data, 0, &p);
+  if (!s.ok()) {
+    std::fprintf(stderr, "dt-inspect: %s\n", s.message);
+    return kExitError;
+  }
+  std::printf("tokens: %s, version %u, %u x %u x %u %s (scale %g), frame %llu, captured %llu ns, camera_valid 0x%x, "
+              "frame_ok %u\n", path.c_str(), h.version, h.grid_h, h.grid_w, h.channels,
+              dtype_traits(static_cast<DType>(h.dtype)).name, static_cast<double>(h.scale),
+              static_cast<unsigned long long>(h.frame_id), static_cast<unsigned long long>(h.capture_timestamp_ns),
+              h.camera_valid, h.frame_ok);
+  if (h.version >= kTokenProvenanceVersion) print_provenance(p, h.camera_valid);
+  else std::printf("provenance: none (a version-%u file)\n", h.version);
+  return kExitOk;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   Cli cli("dt-inspect", "What is in a model file, and how the runtime would lay out its arena.");
-  std::string model_path, preset;
+  std::string model_path, preset, tokens_path;
   std::string mode_name = "tokenize";
   bool plan = false, buffers = false, all = false, weights_md = false;
   const CliOpt by_model = cli.model(&model_path);
   const CliOpt by_preset = cli.choice("--preset", &preset, {"tiny", "ecu", "paper"}, "a preset instead of a model file");
   const CliOpt by_all = cli.flag("--plan-all", &all, "arena, lower bound and ratio of every preset");
+  const CliOpt by_tokens = cli.input_file("--tokens", &tokens_path, "FILE.dtt", "a token file: header and provenance");
   cli.flag("--plan", &plan, "print the arena plan");
   cli.flag("--buffers", &buffers, "print the plan with every buffer");
   cli.flag("--weights-md", &weights_md, "with --preset: the weight list as a markdown table");
   cli.choice("--mode", &mode_name, {"tokenize", "full"}, "the run mode whose arena is planned");
   if (const int rc = cli.parse(argc, argv); rc != kCliContinue) return rc;
-  if (by_model.given() + by_preset.given() + by_all.given() != 1) {
-    std::fprintf(stderr, "dt-inspect: give one of --model FILE.dtm, --preset NAME or --plan-all\n");
+  if (by_model.given() + by_preset.given() + by_all.given() + by_tokens.given() != 1) {
+    std::fprintf(stderr, "dt-inspect: give one of --model FILE.dtm, --preset NAME, --plan-all or --tokens FILE.dtt\n");
     return kExitUsage;
   }
+  if (by_tokens.given()) return print_tokens(tokens_path);
   plan = plan || buffers;
   RunMode mode = RunMode::kTokenize;
   parse_run_mode(mode_name.c_str(), &mode);
@@ -163,6 +199,10 @@ int main(int argc, char** argv) {
   }
   std::printf("file: %s, %zu bytes, format version %u, %u tensors, checksum ok\n", model_path.c_str(), m.file.size,
               m.file.header->version, m.file.n_tensors);
+  uint8_t digest[32];
+  model_file_sha256(m.file, digest);
+  std::printf("sha256: %s, precision %s\n", sha256_text(digest).c_str(),
+              model_precision_name(static_cast<uint32_t>(model_precision(m.file))));
   print_config(m.file.config);
   size_t total = 0;
   std::printf("tensors:\n");

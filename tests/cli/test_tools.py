@@ -21,8 +21,9 @@ NOT_TOOLS = {"drivetok-embedded"}  # the ECU image: no command line beyond [FRAM
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lib"))
 from checks import check, finish  # noqa: E402
 RETIRED = ["--weights", "--in", "--frame-files", "--calib-files", "--impl"]
-OUTPUT_TOOLS = ["dt-init", "dt-quant", "dt-run", "dt-op", "dt-vis", "drivetok", "dt-preprocess", "dt-embed", "dt-synth"]
-MODEL_TOOLS = ["dt-run", "dt-accuracy", "dt-bench", "dt-vis", "drivetok", "dt-inspect", "dt-embed"]
+OUTPUT_TOOLS = ["dt-init", "dt-quant", "dt-run", "dt-op", "dt-vis", "drivetok", "dt-preprocess", "dt-embed", "dt-synth",
+                "dt-make-nuscenes", "dt-tokenize-dataset"]
+MODEL_TOOLS = ["dt-run", "dt-accuracy", "dt-bench", "dt-vis", "drivetok", "dt-inspect", "dt-embed", "dt-tokenize-dataset"]
 
 def run(args, cwd=None, env=None, timeout=300):
     p = subprocess.run(args, capture_output=True, text=True, timeout=timeout, cwd=cwd, env=env)
@@ -101,6 +102,11 @@ def numbers(work, model, weights):
          [os.path.join(BUILD, "bin", "dt-synth"), "--frames", "1e3", "-o", f"{work}/s"], r"--frames.*1e3.*integer"),
         ("dt-synth --grid 200,200,16x is rejected",
          [os.path.join(BUILD, "bin", "dt-synth"), "--grid", "200,200,16x", "-o", f"{work}/s"], r"--grid"),
+        ("dt-make-nuscenes --samples 2.5 is rejected",
+         [os.path.join(BUILD, "bin", "dt-make-nuscenes"), "--samples", "2.5", "-o", f"{work}/n"], r"--samples.*2\.5"),
+        ("dt-tokenize-dataset --limit 1e3 is not 1",
+         [os.path.join(BUILD, "bin", "dt-tokenize-dataset"), "--dataset", work, "--model", model, "--check", "--limit",
+          "1e3"], r"--limit.*1e3.*integer"),
         ("dt-quant --smooth 2 is out of range",
          [os.path.join(BUILD, "bin", "dt-quant"), "--precision", "int8", "--smooth", "2", weights, "-o", f"{work}/x.dtm"],
          r"--smooth.*\[0, 1\]"),
