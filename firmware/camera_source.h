@@ -32,6 +32,11 @@ struct CameraFrame {
   uint64_t timestamp_ns = 0;  // capture time, CLOCK_MONOTONIC
   uint64_t sequence = 0;      // the source's frame counter (gaps = frames the driver dropped)
   int32_t buffer = -1;        // the source's buffer slot, for release()
+  // A replayed recording: the frame's own capture time and sequence as recorded. Frame sync
+  // runs on timestamp_ns (the replay clock, so it behaves as live); the published tokens
+  // carry these (docs/cameras.md "replay").
+  bool recorded = false;
+  uint64_t recorded_ns = 0, recorded_sequence = 0;
 };
 
 enum class FrameWait : uint8_t {

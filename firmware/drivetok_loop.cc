@@ -1,5 +1,6 @@
 #include "firmware/drivetok_loop.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -43,14 +44,34 @@ uint32_t preprocess_set(Drivetok* d, const FrameSet& set) {
   return valid;
 }
 
+// The set's frame id, capture time and provenance. A replayed camera's frame carries its
+// recorded capture time and sequence: the tokens keep those (the first replayed camera's
+// sequence is the frame id, so a replay continues the recording's numbering), never the
+// replay clock's "now".
+void describe_set(const Drivetok& d, const FrameSet& set, uint32_t valid, long f, TokenFileHeader* h,
+                  TokenProvenance* p) {
+  uint64_t id = static_cast<uint64_t>(f), oldest = UINT64_MAX;
+  bool have_id = false;
+  for (uint32_t c = 0; c < d.n_cams(); ++c) {
+    const CameraFrame& fr = set.frames[c];
+    const bool in = (valid >> c) & 1u;
+    p->cams[c].timestamp_ns = !in ? 0 : fr.recorded ? fr.recorded_ns : fr.timestamp_ns;
+    if (in && fr.recorded && !have_id) id = fr.recorded_sequence, have_id = true;
+    if (in) oldest = std::min(oldest, p->cams[c].timestamp_ns);
+  }
+  h->frame_id = id;
+  h->capture_timestamp_ns = oldest == UINT64_MAX ? set.t_first : oldest;
+  h->camera_valid = valid;
+  std::snprintf(p->sample_id, sizeof p->sample_id, "%llu", static_cast<unsigned long long>(id));
+}
+
 // Every sink gets the set on its own: a failing one is counted, logged and backed off
 // (firmware/sink_retry.h); the others go on. Never stops the loop.
 void publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f, bool frame_ok) {
   TokenFileHeader h = d->proto;
+  TokenProvenance prov = d->prov;
   h.frame_ok = frame_ok ? 1 : 0;
-  h.frame_id = static_cast<uint64_t>(f);
-  h.capture_timestamp_ns = set.t_first;
-  h.camera_valid = valid;
+  describe_set(*d, set, valid, f, &h, &prov);
   const void* tokens = d->pipe.pipe->scene_tokens().data;
   for (size_t i = 0; i < d->sinks.size(); ++i) {
     SinkRetry& r = d->sink_retry[i];
@@ -58,7 +79,7 @@ void publish(Drivetok* d, const FrameSet& set, uint32_t valid, long f, bool fram
       r.skipped_one();
       continue;
     }
-    const Status s = d->sinks[i]->publish(h, tokens);
+    const Status s = d->sinks[i]->publish(h, tokens, &prov);
     char desc[160];
     if (s.ok() && r.consecutive) {
       d->sinks[i]->describe(desc, sizeof desc);

@@ -79,9 +79,20 @@ void describe_camera(const Drivetok& d, uint32_t c) {
   }
 }
 
+// Live unless every camera replays a recording (or every one is synthetic).
+TokenSource source_of(const CameraSpec* specs, uint32_t n) {
+  uint32_t replay = 0, synthetic = 0;
+  for (uint32_t c = 0; c < n; ++c) {
+    replay += std::strcmp(specs[c].kind->name, "replay") == 0;
+    synthetic += std::strcmp(specs[c].kind->name, "synthetic") == 0;
+  }
+  return replay == n ? TokenSource::kRecording : synthetic == n ? TokenSource::kSynthetic : TokenSource::kLive;
+}
+
 Status set_up_cameras(const DrivetokArgs& a, const DrivetokHooks* hooks, Drivetok* d) {
   CameraSpec specs[kMaxCams];
   DTRT_RETURN_IF_ERROR(parse_specs(a, d->rig, specs));
+  d->prov.source = static_cast<uint32_t>(source_of(specs, d->n_cams()));
   d->model_rig = d->rig;
   d->cams.resize(d->n_cams());
   for (uint32_t c = 0; c < d->n_cams(); ++c) {
@@ -110,6 +121,12 @@ Status set_up_pipeline(const DrivetokArgs& a, Drivetok* d) {
   // A fixed --arena-bytes is used as given, as on an ECU: too small is a clear init error.
   DTRT_RETURN_IF_ERROR(make_pipeline(d->model.file, d->model_rig, opts, &d->pipe, a.arena_bytes));
   d->init_s = now_seconds() - t0;
+  // What every published set's provenance shares: the model file and the rig it runs on.
+  model_file_sha256(d->model.file, d->prov.model_sha256);
+  d->prov.precision = static_cast<uint32_t>(model_precision(d->model.file));
+  rig_sha256(d->model_rig, d->prov.rig_sha256);
+  d->prov.clock = static_cast<uint32_t>(TokenClock::kMonotonic);
+  set_provenance_cameras(&d->prov, d->model_rig);
   std::printf("drivetok: kernels %s, %d thread(s)\n", d->pipe.pipe->tokenizer().kernel_name(), d->pool->size());
   return Status::Ok();
 }

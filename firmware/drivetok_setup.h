@@ -15,6 +15,7 @@
 #include "firmware/sink_retry.h"
 #include "firmware/token_sink.h"
 #include "host/host_runtime.h"
+#include "host/provenance.h"
 #include "host/thread_pool.h"
 #include "host/token_file.h"
 
@@ -33,6 +34,7 @@ struct Drivetok {
   std::vector<SinkRetry> sink_retry;  // one per sink: failures, back-off (firmware/sink_retry.h)
   FileSink* file_sink = nullptr;  // one of `sinks`, or null
   TokenFileHeader proto;          // the token header every frame set starts from
+  TokenProvenance prov;           // and its provenance: model and rig hashes, camera names (docs/formats.md)
   FrameSync sync;
 
   uint32_t n_cams() const { return rig.n_cams; }

@@ -212,6 +212,7 @@ FrameWait ReplaySource::next_dtraw_frame(uint64_t k, uint64_t stamp, CameraFrame
   }
   in_use_[b] = true;
   fill_frame(data, k, stamp, b, frame);
+  frame->recorded = true, frame->recorded_ns = recorded_ts, frame->recorded_sequence = recorded_seq;
   return FrameWait::kFrame;
 }
 
@@ -225,6 +226,7 @@ void ReplaySource::fill_frame(const uint8_t* data, uint64_t k, uint64_t stamp, i
   }
   frame->timestamp_ns = stamp;
   frame->sequence = k;
+  frame->recorded = false;  // a PPM directory has no capture times
   frame->buffer = buffer;
   next_ = k + 1;
   ++delivered_;

@@ -52,7 +52,14 @@ Status FileSink::open(const char* file, const char* dir) {
   return Status::Ok();
 }
 
-Status FileSink::publish(const TokenFileHeader& header, const void* payload) {
+Status FileSink::publish(const TokenFileHeader& in, const void* payload, const TokenProvenance* provenance) {
+  TokenFileHeader header = in;
+  uint8_t prov[kTokenProvenanceBytes];  // on the stack: the loop makes no heap call
+  if (provenance) {
+    mark_token_provenance(&header);
+    DTRT_RETURN_IF_ERROR(validate_token_provenance(*provenance, header.camera_valid));
+    encode_token_provenance(*provenance, prov);
+  }
   DTRT_RETURN_IF_ERROR(validate_token_header(header));
   if (file_[0]) std::snprintf(last_, sizeof last_, "%s", file_);
   else std::snprintf(last_, sizeof last_, "%s/tokens_%06llu.dtt", dir_, static_cast<unsigned long long>(header.frame_id));
@@ -62,7 +69,8 @@ Status FileSink::publish(const TokenFileHeader& header, const void* payload) {
   if (fd < 0) return make_status(StatusCode::kIoError, "cannot create %s: %s", tmp, std::strerror(errno));
   uint8_t h[kTokenHeaderBytes];
   encode_token_header(header, h);
-  bool ok = write_all_fd(fd, h, sizeof h) && write_all_fd(fd, payload, token_payload_bytes(header));
+  bool ok = write_all_fd(fd, h, sizeof h) && (!provenance || write_all_fd(fd, prov, sizeof prov)) &&
+            write_all_fd(fd, payload, token_payload_bytes(header));
   if (::close(fd) != 0) ok = false;
   if (!ok || ::rename(tmp, last_) != 0) {
     const int e = errno;
@@ -189,8 +197,11 @@ void ShmRingSink::init_segment() {
   next_ = 0;
 }
 
-Status ShmRingSink::publish(const TokenFileHeader& header, const void* payload) {
+Status ShmRingSink::publish(const TokenFileHeader& in, const void* payload, const TokenProvenance*) {
   if (!base_) return make_status(StatusCode::kInvalidArgument, "shm ring not open");
+  TokenFileHeader header = in;  // a slot holds the 64-byte header: version 2, whatever a file would be
+  if (header.version >= kTokenProvenanceVersion)
+    header.version = kTokenFrameHeaderVersion, header.header_bytes = kTokenHeaderBytes;
   DTRT_RETURN_IF_ERROR(validate_token_header(header));
   if (token_payload_bytes(header) != payload_bytes_)
     return make_status(StatusCode::kShapeMismatch, "shm ring %s: %zu payload bytes, the ring holds %zu", name_,

@@ -32,7 +32,10 @@ class TokenSink {
  public:
   virtual ~TokenSink() = default;
   // header.channels etc. as for a .dtt file; payload holds token_payload_bytes(header).
-  virtual Status publish(const TokenFileHeader& header, const void* payload) = 0;
+  // `provenance` (may be null): where the set came from; files carry it (version 3), the
+  // shared-memory ring does not (its slots hold the 64-byte header).
+  virtual Status publish(const TokenFileHeader& header, const void* payload,
+                         const TokenProvenance* provenance = nullptr) = 0;
   virtual void close() = 0;
   virtual void describe(char* buf, size_t n) const = 0;
 };
@@ -42,7 +45,8 @@ class FileSink final : public TokenSink {
   ~FileSink() override { close(); }
   // Exactly one of file / dir is non-empty. The directory must exist.
   Status open(const char* file, const char* dir);
-  Status publish(const TokenFileHeader& header, const void* payload) override;
+  Status publish(const TokenFileHeader& header, const void* payload,
+                 const TokenProvenance* provenance = nullptr) override;
   void close() override {}
   void describe(char* buf, size_t n) const override;
   const char* last_path() const { return last_; }
@@ -89,7 +93,8 @@ class ShmRingSink final : public TokenSink {
   // (lock free: its writer died) is unlinked and replaced. The pages are reserved with
   // posix_fallocate first, so a full /dev/shm is an error here, not SIGBUS later.
   Status open(const char* name, uint32_t slots, size_t payload_bytes);
-  Status publish(const TokenFileHeader& header, const void* payload) override;
+  Status publish(const TokenFileHeader& header, const void* payload,
+                 const TokenProvenance* provenance = nullptr) override;  // provenance not carried
   void close() override;  // marks the ring stopped, unmaps, unlinks the name
   void describe(char* buf, size_t n) const override;
 

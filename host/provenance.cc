@@ -42,8 +42,16 @@ void set_provenance_cameras(TokenProvenance* p, const Rig& rig) {
   p->n_cams = rig.n_cams;
   for (uint32_t c = 0; c < kMaxCams; ++c) {
     std::memset(p->cams[c].name, 0, sizeof p->cams[c].name);
-    if (c < rig.n_cams) std::memcpy(p->cams[c].name, rig.cams[c].name, strnlen(rig.cams[c].name, sizeof p->cams[c].name - 1));
-    else p->cams[c].timestamp_ns = 0;
+    if (c >= rig.n_cams) {
+      p->cams[c].timestamp_ns = 0;
+      continue;
+    }
+    // A rig name may hold any byte (logs escape them); the file keeps printable ASCII.
+    const size_t n = strnlen(rig.cams[c].name, sizeof p->cams[c].name - 1);
+    for (size_t i = 0; i < n; ++i) {
+      const char ch = rig.cams[c].name[i];
+      p->cams[c].name[i] = ch >= 0x20 && ch <= 0x7e ? ch : '?';
+    }
   }
 }
 

@@ -24,7 +24,8 @@ std::string sha256_text(const uint8_t digest[32]);
 
 // A sample id for the block: kInvalidArgument unless 1..63 printable ASCII characters.
 Status set_sample_id(TokenProvenance* p, const std::string& id);
-// n_cams and the camera names from the rig (timestamps left as they are).
+// n_cams and the camera names from the rig, a byte that is not printable ASCII as '?'
+// (timestamps left as they are).
 void set_provenance_cameras(TokenProvenance* p, const Rig& rig);
 
 }  // namespace dtrt

@@ -12,7 +12,7 @@
   synthetic, replay, every sink, a stalled camera).
 
   tests/camera/test_drivetok.py [BUILD_DIR]"""
-import glob, os, re, shutil, signal, struct, subprocess, sys, tempfile, time
+import glob, hashlib, os, re, shutil, signal, struct, subprocess, sys, tempfile, time
 
 BUILD = sys.argv[1] if len(sys.argv) > 1 else "build"
 RIG = "firmware/rigs/nuscenes6.json"
@@ -48,8 +48,23 @@ def dtt(path):
     """(frame_id, camera_valid, payload bytes) of a .dtt file."""
     b = open(path, "rb").read()
     assert b[:8] == b"DTTOKEN\0", path
+    header_bytes, = struct.unpack_from("<I", b, 12)  # 64, or 576 with provenance (version 3)
     frame_id, ts, valid = struct.unpack_from("<QQI", b, 16)
-    return frame_id, valid, b[64:]
+    return frame_id, valid, b[header_bytes:]
+
+
+def provenance(path):
+    """(version, frame_id, capture ns, source, sample id, model sha256, [(camera, timestamp ns)]) of a .dtt."""
+    b = open(path, "rb").read()
+    version, = struct.unpack_from("<I", b, 8)
+    frame_id, ts = struct.unpack_from("<QQ", b, 16)
+    if version < 3:
+        return version, frame_id, ts, None, None, None, []
+    p = b[64:576]
+    source, n = struct.unpack_from("<II", p, 0)
+    cams = [(p[144 + 40 * c:176 + 40 * c].split(b"\0")[0].decode(), struct.unpack_from("<Q", p, 176 + 40 * c)[0])
+            for c in range(n)]
+    return version, frame_id, ts, source, p[16:80].split(b"\0")[0].decode(), p[80:112].hex(), cams
 
 
 def main():
@@ -161,6 +176,17 @@ def main():
         check("record + replay: replayed tokens are bit-identical",
               rc == 0 and rc2 == 0 and len(a) == 3 and [(x[1], x[2]) for x in a] == [(x[1], x[2]) for x in b[:3]],
               f"exit {rc}/{rc2}, {len(a)} vs {len(b)} sets")
+        # Provenance: the replay keeps the recording's frame ids and capture times (not "now"),
+        # names the same cameras and model; the recording run says synthetic, the replay recording.
+        pa = [provenance(f) for f in sorted(glob.glob(f"{a_dir}/*.dtt"))]
+        pb = [provenance(f) for f in sorted(glob.glob(f"{b_dir}/*.dtt"))]
+        sha = hashlib.sha256(open(m, "rb").read()).hexdigest()
+        same = [(x[1], x[2], x[4], x[5], x[6]) for x in pa] == [(x[1], x[2], x[4], x[5], x[6]) for x in pb[:3]]
+        check("record + replay: frame ids, capture times, cameras and model hash carried over",
+              len(pa) == 3 and same and all(x[0] == 3 and x[5] == sha for x in pa) and [x[1] for x in pa] == [0, 1, 2]
+              and [x[3] for x in pa] == [3] * 3 and [x[3] for x in pb] == [1] * len(pb)
+              and [c for c, _ in pa[0][6]] == [c["name"] for c in names] and all(t > 0 for _, t in pa[0][6]),
+              f"recorded {pa[:1]}, replayed {pb[:1]}")
         check("replay: the loop ends when every stream has ended", "every stream has ended" in out2 and len(b) == 3,
               f"{len(b)} sets")
 

@@ -11,7 +11,7 @@ reaction, never a signal.
 - sinks are independent: a file sink that fails is counted, backed off and retried while
   the shm ring gets every set; a sink that never publishes makes the run exit 1;
 - non-finite scene tokens (a model whose weights overflow) are a per-frame fault: the
-  token file says frame_ok = 0 (version 2), the log counts them, and a run where every
+  token file says frame_ok = 0 (version 2 on, at offset 56), the log counts them, and a run where every
   set was faulty exits 1;
 - rig plausibility: a camera that sees no BEV cell and an implausible focal length are
   errors, a principal point outside the image a warning; control bytes in a camera name
@@ -158,7 +158,7 @@ def check_nonfinite_tokens(work, base, w):
     b = open(f"{work}/inf.dtt", "rb").read()
     version, frame_ok = struct.unpack_from("<I", b, 8)[0], struct.unpack_from("<I", b, 56)[0]
     check("non-finite scene tokens: a frame fault (frame_ok = 0 in the file), counted, exit 1 when every set has it",
-          rc == 1 and version == 2 and frame_ok == 0 and "non-finite scene token value(s): a frame fault" in out and
+          rc == 1 and version == 3 and frame_ok == 0 and "non-finite scene token value(s): a frame fault" in out and
           "frame faults 2 set(s)" in out and "every tokenised frame set (2) had non-finite" in out,
           f"exit {rc}, version {version}, frame_ok {frame_ok}: {last_line(out)}")
 

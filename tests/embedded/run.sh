@@ -21,7 +21,10 @@ cat "$work/run.log"
 # Frame 2 of a 2-set feed is set 0 again: drivetok's first frame set.
 "$build/bin/drivetok" --model "$build/embedded/tiny.dtm" --frames 1 -o "$work/drivetok.dtt" > "$work/drivetok.log" 2>&1 ||
   { cat "$work/drivetok.log"; exit 1; }
-if cmp -s <(tail -c +65 "$work/empty/out.dtt") <(tail -c +65 "$work/drivetok.dtt"); then
+# The payload starts at header_bytes (offset 12): 64 for the image's version-2 file, 576 for
+# drivetok's, which carries provenance (version 3).
+payload() { tail -c +$(( $(od -An -tu4 -j12 -N4 "$1") + 1 )) "$1"; }
+if cmp -s <(payload "$work/empty/out.dtt") <(payload "$work/drivetok.dtt"); then
   echo "embedded: the image ran 3 frames with no model file on disk; its tokens equal drivetok's, bit for bit"
 else
   echo "embedded: FAIL, the image's tokens differ from drivetok's on the same frame"; exit 1

@@ -148,7 +148,7 @@ struct SinkCounts {
 class FlakySink final : public TokenSink {
  public:
   FlakySink(std::unique_ptr<TokenSink> inner, SinkCounts* n) : inner_(std::move(inner)), n_(n) {}
-  Status publish(const TokenFileHeader& h, const void* payload) override {
+  Status publish(const TokenFileHeader& h, const void* payload, const TokenProvenance* prov = nullptr) override {
     ++n_->calls;
     if (sink_fails(static_cast<long>(h.frame_id))) {
       ++n_->injected;
@@ -157,7 +157,7 @@ class FlakySink final : public TokenSink {
     }
     if (last_failed_ >= 0 && static_cast<long>(h.frame_id) != last_failed_ + 1) ++n_->late_retries;
     last_failed_ = -1;
-    return inner_->publish(h, payload);
+    return inner_->publish(h, payload, prov);
   }
   void close() override { inner_->close(); }
   void describe(char* buf, size_t n) const override { inner_->describe(buf, n); }
@@ -182,7 +182,7 @@ class CheckingSink final : public TokenSink {
  public:
   CheckingSink(std::unique_ptr<TokenSink> inner, Reference* ref, long frames, SinkCounts* n)
       : inner_(std::move(inner)), ref_(ref), warmup_(frames / 4), n_(n) {}
-  Status publish(const TokenFileHeader& h, const void* payload) override {
+  Status publish(const TokenFileHeader& h, const void* payload, const TokenProvenance* prov = nullptr) override {
     const long f = static_cast<long>(h.frame_id);
     ++n_->published;
     if (h.camera_valid != expected_mask(f) && n_->mask_mismatches++ < 5)
@@ -191,7 +191,7 @@ class CheckingSink final : public TokenSink {
       std::fprintf(stderr, "soak: set %ld: tokens differ from the fault-free rerun\n", f);
     if (f >= warmup_ && n_->rss_start < 0) n_->rss_start = rss_kib_now();
     n_->rss_end = rss_kib_now();
-    return inner_->publish(h, payload);
+    return inner_->publish(h, payload, prov);
   }
   void close() override { inner_->close(); }
   void describe(char* buf, size_t n) const override { inner_->describe(buf, n); }
