@@ -1,20 +1,25 @@
 // dt-tokenize-dataset: tokenises a nuScenes-layout dataset sample by sample into one .dtt
-// per sample, each with its provenance (docs/datasets.md):
+// per sample, each with its provenance, or into a sharded token dataset (docs/datasets.md):
 //   OUT/<sample token>.dtt         version 3: tokens, sample token, per-camera names and
 //                                  capture times, camera_valid, model and rig SHA-256, precision
 //   OUT/rigs/<rig sha256>.json     every rig the tokens were made with (its hash is its name)
+//   with --shard-size N: OUT/shard_NNNNNN.safetensors (N samples each, --dtype f32|bf16|int8)
+//   and OUT/manifest.json; a re-run skips the finished shards (host/token_dataset.h)
 //   dt-tokenize-dataset --dataset ROOT --model M.dtm -o OUT [--rig R] [--table-dir v1.0-NAME]
 //                       [--threads N] [--kernels K] [--json REPORT] [--check] [--limit N]
+//                       [--shard-size N [--dtype f32|bf16|int8]]
 // --rig gives the camera order only (the model rig's names, default nuscenes6.json); each
 // sample's calibration comes from the dataset. A sample that cannot be used (a camera
 // without a key frame, a bad quaternion, an image missing or not a JPEG) is skipped and
 // listed (stderr and the report), the rest are tokenised. --check reads and preprocesses
 // every sample without tokenising or writing tokens.
 // Exit: 0 done (also with skipped samples), 1 an error (a missing table, a bad model),
-// 2 usage, 3 no sample could be tokenised.
+// 2 usage, 3 no sample could be tokenised, 4 interrupted by SIGINT/SIGTERM (sharded: run
+// again to resume).
 #include <sys/stat.h>
 
 #include <cerrno>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <set>
@@ -27,18 +32,34 @@
 #include "host/output_file.h"
 #include "host/provenance.h"
 #include "host/rig_file.h"
+#include "host/token_dataset.h"
 #include "host/token_file.h"
+#include "host/token_shard.h"
 
 using namespace dtrt;
 
 namespace {
 
-constexpr int kExitNothing = 3;
+constexpr int kExitNothing = 3, kExitInterrupted = 4;
+
+volatile std::sig_atomic_t g_stop = 0;
+void on_stop(int) { g_stop = 1; }
+
+// SIGINT/SIGTERM ask the run to stop before its next sample (no SA_RESTART: a blocking
+// call returns).
+void install_stop_handlers() {
+  struct sigaction sa;
+  std::memset(&sa, 0, sizeof sa);
+  sa.sa_handler = on_stop;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
 
 struct Args {
-  std::string dataset, model, out, rig = default_rig_path(), table_dir, json, kernels = "auto";
+  std::string dataset, model, out, rig = default_rig_path(), table_dir, json, kernels = "auto", dtype = "f32";
   int threads = 1;
-  uint32_t limit = 0;
+  uint32_t limit = 0, shard_size = 0;
   bool check = false;
 };
 
@@ -102,6 +123,31 @@ void write_report(const Args& a, const DatasetTokenizer& tok, const Run& run) {
   if (!s.ok()) std::fprintf(stderr, "dt-tokenize-dataset: %s\n", s.message);
 }
 
+// --shard-size: the samples into shards with a manifest; a re-run resumes.
+int run_shards(const Args& a, DatasetTokenizer* tok, NuScenesIndex* index) {
+  if (a.limit && a.limit < index->samples.size()) index->samples.resize(a.limit);
+  TokenDatasetOptions o;
+  o.out_dir = a.out, o.shard_size = a.shard_size, o.stop = &g_stop;
+  parse_shard_dtype(a.dtype, &o.dtype);
+  o.on_shard = [](const ShardRecord& r, bool skipped) {
+    if (skipped) std::printf("dt-tokenize-dataset: shard %u: finished before, skipped\n", r.index);
+    else std::printf("dt-tokenize-dataset: shard %u: %zu samples, %zu bad -> %s\n", r.index, r.samples.size(),
+                     r.bad.size(), r.file.empty() ? "(no file)" : r.file.c_str());
+    std::fflush(stdout);
+  };
+  TokenDatasetReport rep;
+  const Status s = tokenize_to_shards(*index, tok, o, &rep);
+  if (!s.ok()) return fail(s);
+  for (const NuScenesBadSample& b : rep.bad)
+    std::fprintf(stderr, "dt-tokenize-dataset: skipped sample %s: %s\n", b.token.c_str(), b.error.c_str());
+  std::printf("dt-tokenize-dataset: %u shards: %u written (%llu samples), %u finished before, %zu bad samples, "
+              "%.2f s%s -> %s/manifest.json\n", rep.shards, rep.written,
+              static_cast<unsigned long long>(rep.samples_written), rep.skipped, rep.bad.size(), rep.seconds,
+              rep.interrupted ? ", interrupted: run again to resume" : "", a.out.c_str());
+  if (rep.interrupted) return kExitInterrupted;
+  return rep.bad.size() >= index->samples.size() + index->bad.size() ? kExitNothing : kExitOk;
+}
+
 int parse_args(int argc, char** argv, Args* a) {
   Cli cli("dt-tokenize-dataset", "Tokenises a nuScenes-layout dataset sample by sample into .dtt files with "
                                  "provenance (docs/datasets.md).");
@@ -112,10 +158,16 @@ int parse_args(int argc, char** argv, Args* a) {
   cli.text("--table-dir", &a->table_dir, "NAME", "table directory under ROOT (default: the one v1.0-*)");
   cli.threads(&a->threads);
   cli.kernels(&a->kernels);
-  cli.json(&a->json);
+  const CliOpt json = cli.json(&a->json, "write a JSON report (per-sample mode; with --shard-size the manifest is it)");
   const CliOpt check = cli.flag("--check", &a->check, "read and preprocess every sample; tokenise and write nothing");
   cli.number("--limit", &a->limit, 0u, 100000000u, "at most N samples (0: all)");
+  const CliOpt shards = cli.number("--shard-size", &a->shard_size, 1u, 1000000u,
+                                   "write a token dataset: shards of N samples and a manifest (resumable)");
+  const CliOpt dtype = cli.choice("--dtype", &a->dtype, {"f32", "bf16", "int8"}, "tokens in the shards");
   out.excludes(check);
+  shards.excludes(check);
+  dtype.needs(shards);
+  json.excludes(shards);
   if (const int rc = cli.parse(argc, argv); rc != kCliContinue) return rc;
   if (a->out.empty() && !a->check) {
     std::fprintf(stderr, "dt-tokenize-dataset: give -o DIR (or --check)\n");
@@ -138,12 +190,14 @@ int main(int argc, char** argv) {
   o.threads = a.threads, o.kernels = a.kernels;
   DatasetTokenizer tok;
   if (!(s = tok.open(a.model, o)).ok()) return fail(s);
+  install_stop_handlers();
+  if (a.shard_size) return run_shards(a, &tok, &run.index);
   if (!a.check && (!make_dir(a.out) || !make_dir(a.out + "/rigs")))
     return fail(make_status(StatusCode::kIoError, "cannot create %s/rigs: %s", a.out.c_str(), std::strerror(errno)));
   run.bad = run.index.bad;
   const double t0 = now_seconds();
   const size_t n = a.limit ? std::min<size_t>(a.limit, run.index.samples.size()) : run.index.samples.size();
-  for (size_t i = 0; i < n; ++i)
+  for (size_t i = 0; i < n && !g_stop; ++i)
     if (!(s = one_sample(a, &tok, i, &run)).ok()) run.bad.push_back({run.index.samples[i].token, s.message});
   run.seconds = now_seconds() - t0;
   for (const NuScenesBadSample& b : run.bad)
@@ -153,5 +207,6 @@ int main(int argc, char** argv) {
               run.seconds > 0 ? static_cast<double>(run.done.size()) / run.seconds : 0.0, tok.rig_changes(),
               a.check ? "" : " -> ", a.check ? "" : a.out.c_str());
   if (!a.json.empty()) write_report(a, tok, run);
+  if (g_stop) return kExitInterrupted;
   return run.done.empty() ? kExitNothing : kExitOk;
 }
