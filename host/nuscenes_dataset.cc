@@ -9,12 +9,14 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 #include <unordered_map>
 
 #include "host/json.h"
 #include "host/regular_file.h"
+#include "host/rig_file.h"
 
 namespace dtrt {
 
@@ -167,6 +169,25 @@ void check_relative(const Table& t, const JsonValue& rec, const std::string& nam
     throw DataError(where(t, rec) + ": filename '" + json_printable(name) + "' must be a path inside the root");
 }
 
+// The calibration as a pinhole camera at its image size: validate_rig's structure (K's last
+// row, finite numbers) and the rig file's plausibility (a field of view in 1..170 degrees),
+// so a K for another image size is caught here, naming the calibration, not after the resize.
+void check_calibration(const Tables& T, const JsonValue& cs, const NuScenesCamera& c) {
+  Rig r;
+  std::memset(&r, 0, sizeof r);
+  std::snprintf(r.name, sizeof r.name, "nuscenes");
+  r.n_cams = 1;
+  RigCamera& k = r.cams[0];
+  std::snprintf(k.name, sizeof k.name, "%s", c.channel.c_str());
+  k.width = c.width, k.height = c.height;
+  std::memcpy(k.K, c.K, sizeof k.K);
+  std::memcpy(k.translation, c.translation, sizeof k.translation);
+  std::memcpy(k.rotation, c.rotation, sizeof k.rotation);
+  Status s = validate_rig(r);
+  if (s.ok()) s = check_rig_plausible(r, nullptr);
+  if (!s.ok()) throw DataError(where(T.calibrated_sensor, cs) + ": " + s.message);
+}
+
 void fill_camera(const Tables& T, const JsonValue& sd, const JsonValue& cs, NuScenesCamera* c) {
   const Table& S = T.sample_data;
   c->sample_data_token = token_of(sd);
@@ -179,6 +200,7 @@ void fill_camera(const Tables& T, const JsonValue& sd, const JsonValue& cs, NuSc
   intrinsic_field(T.calibrated_sensor, cs, c->K);
   numbers_field(T.calibrated_sensor, cs, "translation", 3, c->translation);
   rotation_field(T.calibrated_sensor, cs, c->rotation);
+  check_calibration(T, cs, *c);
   c->ego_pose_token = text_field(S, sd, "ego_pose_token");
   const JsonValue& ep = T.ego_pose.at(c->ego_pose_token, "sample_data " + c->sample_data_token);
   numbers_field(T.ego_pose, ep, "translation", 3, c->ego_translation);

@@ -11,8 +11,9 @@ downloaded:
 - the rig the reader builds from a 1600x900 sample equals firmware/rigs/nuscenes6.json
   (K moved by the same resize and crop as the pixels);
 - hostile datasets: a missing or malformed table fails with the file named; a missing
-  image, an image that is not a JPEG, a truncated JPEG, a camera without a key frame and a
-  non-unit quaternion skip that sample (listed, file named) and the rest is tokenised;
+  image, an image that is not a JPEG, a truncated JPEG, a camera without a key frame, a
+  non-unit quaternion and an implausible camera_intrinsic skip the samples concerned
+  (listed, file named) and the rest is tokenised;
 - old token files (versions 1 and 2) still read; a damaged provenance block is refused.
 
   tests/datasets/test_nuscenes_dataset.py [BUILD_DIR]"""
@@ -204,6 +205,17 @@ def check_hostile(work, base, model):
         save_table(r, "calibrated_sensor", rows)
     one_bad("bad_quaternion", bad_quaternion, r"calibrated_sensor\.json: calibrated_sensor " + cs_token +
             r": rotation is not a unit quaternion", [s["token"] for s in samples[3:]])
+
+    # A camera_intrinsic for another image size: fx = fy = 3 px on a 400-px-wide image is a
+    # 177-degree field of view. Only the scene of that calibration is lost.
+    def wrong_size_k(r):
+        rows = table(r, "calibrated_sensor")
+        for c in rows:
+            if c["token"] == cs_token:
+                c["camera_intrinsic"][0][0] = c["camera_intrinsic"][1][1] = 3.0
+        save_table(r, "calibrated_sensor", rows)
+    one_bad("implausible_intrinsics", wrong_size_k, r"calibrated_sensor\.json: calibrated_sensor " + cs_token +
+            r": .*field of view outside 1\.\.170 degrees", [s["token"] for s in samples[3:]])
 
     root = variant(work, base, "all_bad")
     for j in glob.glob(f"{root}/samples/CAM_FRONT/*.jpg"):
