@@ -9,7 +9,8 @@ downloaded:
   names and capture times, camera_valid, model hash (= sha256sum of the model) and rig hash
   (= sha256sum of the rig file it names) equal the source's; a new rig per scene;
 - the rig the reader builds from a 1600x900 sample equals firmware/rigs/nuscenes6.json
-  (K moved by the same resize and crop as the pixels);
+  (K moved by the same resize and crop as the pixels), and a sample's tokens equal drivetok's
+  on the same decoded frames replayed, bit for bit;
 - hostile datasets: a missing or malformed table fails with the file named; a missing
   image, an image that is not a JPEG, a truncated JPEG, a camera without a key frame, a
   non-unit quaternion and an implausible camera_intrinsic skip the samples concerned
@@ -145,6 +146,31 @@ def check_geometry(work, model):
           f"max relative difference {err:.2e}" if rc2 == 0 else text2[-300:])
 
 
+def check_same_as_drivetok(work, root, model, out):
+    """The dataset path is the vehicle path: the first sample's JPEGs, decoded (by OpenCV's
+    libjpeg-turbo) into PPMs and replayed through drivetok with the rig its calibration came
+    from (scene 0 is nuscenes6_native.json exactly), give the same tokens bit for bit: same
+    pixels, same resize and crop, same K."""
+    import cv2
+    import numpy as np
+    sample = table(root, "sample")[0]["token"]
+    frames, cams = key_frames(root)[sample], []
+    for n in NAMES:
+        img = cv2.imread(os.path.join(root, frames[n]["filename"]), cv2.IMREAD_COLOR)
+        d = f"{work}/ppm/{n}"
+        os.makedirs(d)
+        with open(f"{d}/f0.ppm", "wb") as f:
+            f.write(b"P6\n%d %d\n255\n" % (img.shape[1], img.shape[0]) + cv2.cvtColor(img, cv2.COLOR_BGR2RGB).tobytes())
+        cams += ["--cam", f"replay:{d}"]
+    rc, text = run(tool("drivetok"), "--model", model, "--rig", "firmware/rigs/nuscenes6_native.json", "--frames", "1",
+                   "--threads", "1", "-o", f"{work}/drivetok.dtt", *cams)
+    a = read_dtt(f"{work}/drivetok.dtt")["payload"] if rc == 0 else b""
+    b = read_dtt(f"{out}/{sample}.dtt")["payload"]
+    diff = float(np.abs(np.frombuffer(a, np.float32) - np.frombuffer(b, np.float32)).max()) if len(a) == len(b) else -1
+    check("tokens = drivetok's on the same frames replayed (bit for bit)", rc == 0 and a == b,
+          f"max |difference| {diff:g}" if rc == 0 else text.strip()[-200:])
+
+
 def variant(work, base, name):
     root = f"{work}/{name}"
     shutil.copytree(base, root)
@@ -268,6 +294,7 @@ def main():
         same = all(open(f, "rb").read() == open(f"{out2}/{os.path.basename(f)}", "rb").read()
                    for f in glob.glob(f"{out}/*.dtt"))
         check("tokens are deterministic (1 vs 2 threads: same bytes)", same and len(glob.glob(f"{out2}/*.dtt")) == 6)
+        check_same_as_drivetok(work, root, model, out)
         check_geometry(work, model)
         check_hostile(work, root, model)
         check_old_versions(work, out)
