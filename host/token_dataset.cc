@@ -153,9 +153,17 @@ Status same_run(const TokenManifest& old, const TokenManifest& now, const std::s
                      what);
 }
 
-// A listed shard counts only while its file is exactly what the manifest says.
+const ShardRecord* finished(const TokenManifest& m, uint32_t k) {
+  for (const ShardRecord& r : m.shards)
+    if (r.index == k) return &r;
+  return nullptr;
+}
+
+// A listed shard counts only while its file is exactly what the manifest says, under the
+// name its index gives (a manifest naming another file, "../x" say, is not trusted).
 bool shard_intact(const std::string& dir, const ShardRecord& r) {
-  if (r.file.empty()) return r.samples.empty();
+  if (r.file.empty()) return r.samples.empty() && !r.bad.empty();
+  if (r.file != shard_file(r.index)) return false;
   std::vector<uint8_t> bytes;
   if (!read_regular_file(dir + "/" + r.file, &bytes).ok() || bytes.size() != r.bytes) return false;
   uint8_t digest[32];
@@ -188,15 +196,9 @@ Status load_previous(const std::string& dir, const TokenManifest& now, TokenMani
   Status s = parse_manifest(json, &old);
   if (!s.ok()) return make_status(s.code, "%s: %s", path.c_str(), s.message);
   DTRT_RETURN_IF_ERROR(same_run(old, now, path));
-  for (const ShardRecord& r : old.shards)
-    if (r.index < now.n_shards && shard_intact(dir, r)) m->shards.push_back(r);
+  for (const ShardRecord& r : old.shards)  // each index once: a repeated record would list its samples twice
+    if (r.index < now.n_shards && !finished(*m, r.index) && shard_intact(dir, r)) m->shards.push_back(r);
   return Status::Ok();
-}
-
-const ShardRecord* finished(const TokenManifest& m, uint32_t k) {
-  for (const ShardRecord& r : m.shards)
-    if (r.index == k) return &r;
-  return nullptr;
 }
 
 // Shard k: its samples tokenised, the file written, then the manifest listing it.

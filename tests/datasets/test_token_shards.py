@@ -163,6 +163,15 @@ def check_resume(root, model, work):
     rc, text = shards(root, model, clean, 1)
     check("a damaged shard is made again, the others kept", rc == 0 and "1 written (1 samples), 11 finished before" in text
           and shard_hashes(clean) == want, text.strip().splitlines()[-1][:160])
+    m = manifest(clean)
+    m["shards"][3]["file"] = "../" + m["shards"][3]["file"]  # a manifest pointing outside: not trusted
+    m["shards"].append(dict(m["shards"][5]))                 # a record listed twice: counted once
+    json.dump(m, open(f"{clean}/manifest.json", "w"))
+    rc, text = shards(root, model, clean, 1)
+    listed = [s for r in manifest(clean)["shards"] for s in r["samples"]]
+    check("an edited manifest: a shard named outside is made again, a repeated record counted once",
+          rc == 0 and "1 written (1 samples), 11 finished before" in text and len(listed) == 12 == len(set(listed))
+          and shard_hashes(clean) == want, text.strip().splitlines()[-1][:160])
     rc, text = shards(root, model, clean, 1, "--dtype", "int8")
     check("another dtype in the same directory is refused", rc == 1 and "another token dtype" in text, text.strip()[-160:])
 
