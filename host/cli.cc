@@ -168,6 +168,17 @@ CliOpt Cli::size(const char* names, uint32_t* w, uint32_t* h, uint32_t min_w, ui
   });
 }
 
+CliOpt Cli::mask(const char* names, uint32_t* out, uint32_t hi, const char* help) {
+  char def[16] = "all";
+  if (*out <= hi) std::snprintf(def, sizeof def, "0x%x", *out);
+  return add_parsed(names, help, "MASK", def, [out, hi](const std::string& s, char* why, size_t n) {
+    uint64_t v = 0;
+    if (!parse_mask(s.c_str(), hi, &v, why, n)) return false;
+    *out = static_cast<uint32_t>(v);
+    return true;
+  });
+}
+
 CliOpt Cli::add_parsed(const char* names, const char* help, const std::string& type, const std::string& def,
                        Setter set) {
   const std::string label = names;

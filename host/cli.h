@@ -100,6 +100,9 @@ class Cli {
                         return parse_number(s.c_str(), lo, hi, out, why, n);
                       });
   }
+  // A bit mask in [0, hi], decimal or 0x hex (host/parse_number.h parse_mask). The help
+  // shows the default in hex, or "all" when it has bits above hi (e.g. 0xffffffff).
+  CliOpt mask(const char* names, uint32_t* out, uint32_t hi, const char* help);
   // "WxH" with w in [min_w, max], h in [min_h, max] (host/parse_number.h parse_size).
   CliOpt size(const char* names, uint32_t* w, uint32_t* h, uint32_t min_w, uint32_t min_h, uint32_t max,
               const char* help);

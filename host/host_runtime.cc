@@ -105,6 +105,12 @@ Status make_pipeline(const ModelFile& model, const Rig& rig, const PipelineOptio
   return out->pipe->init(model, rig, out->arena.data(), out->arena.size(), opts);
 }
 
+Status check_camera_valid(uint32_t camera_valid, const ModelConfig& cfg) {
+  if (cfg.n_cams >= 32 || camera_valid >> cfg.n_cams == 0) return Status::Ok();
+  return make_status(StatusCode::kInvalidArgument, "camera_valid 0x%x has bits above camera %u (the %s model has %u cameras)",
+                     camera_valid, cfg.n_cams - 1, cfg.preset, cfg.n_cams);
+}
+
 Status load_input_images(const std::string& path, const TensorView& input) {
   SafetensorsFile in;
   DTRT_RETURN_IF_ERROR(in.open(path));

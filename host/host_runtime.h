@@ -44,6 +44,11 @@ Status make_pipeline(const ModelFile& model, const Rig& rig, const PipelineOptio
 // dt-init --inputs-out writes) into `input`, whose shape it must have.
 Status load_input_images(const std::string& path, const TensorView& input);
 
+// A camera_valid mask from the command line (dt-run, dt-vis --camera-valid): bit c set when
+// camera c delivered the frame, no bit at or above the model's n_cams (Tokenizer::run would
+// ignore such a bit; a typo should not pass as "all valid").
+Status check_camera_valid(uint32_t camera_valid, const ModelConfig& cfg);
+
 double now_seconds();  // monotonic
 
 }  // namespace dtrt

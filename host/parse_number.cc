@@ -26,6 +26,20 @@ bool digits_value(const char* s, uint64_t* out) {
   return true;
 }
 
+// Hex digits only (no prefix), at least one, and a value that fits in 64 bits.
+bool hex_value(const char* s, uint64_t* out) {
+  if (!*s) return false;
+  uint64_t v = 0;
+  for (; *s; ++s) {
+    const char c = *s;
+    const int d = is_digit(c) ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+    if (d < 0 || v >> 60) return false;
+    v = v << 4 | static_cast<uint64_t>(d);
+  }
+  *out = v;
+  return true;
+}
+
 // "-?digits(.digits)?([eE][+-]?digits)?" with at least one digit before the exponent.
 bool decimal_form(const char* s) {
   if (*s == '-' || *s == '+') ++s;
@@ -54,6 +68,18 @@ bool parse_unsigned(const char* text, uint64_t lo, uint64_t hi, uint64_t* out, c
     return true;
   }
   std::snprintf(why, why_bytes, "expected an integer in [%llu, %llu]", static_cast<unsigned long long>(lo),
+                static_cast<unsigned long long>(hi));
+  return false;
+}
+
+bool parse_mask(const char* text, uint64_t hi, uint64_t* out, char* why, size_t why_bytes) {
+  uint64_t v = 0;
+  const bool hex = text && text[0] == '0' && (text[1] == 'x' || text[1] == 'X');
+  if (text && (hex ? hex_value(text + 2, &v) : digits_value(text, &v)) && v <= hi) {
+    *out = v;
+    return true;
+  }
+  std::snprintf(why, why_bytes, "expected a bit mask in [0, 0x%llx] (decimal or 0x hex)",
                 static_cast<unsigned long long>(hi));
   return false;
 }

@@ -4,7 +4,8 @@
 //                no "0x", no "nan" / "inf"
 //   declared     integers: an optional '-' (signed targets only) and decimal digits, so
 //                "1e9", "1.0" and "+3" are not integers; reals: decimal notation with an
-//                optional exponent ("1e9", "-0.5", ".5"), finite
+//                optional exponent ("1e9", "-0.5", ".5"), finite; bit masks (parse_mask
+//                only): decimal digits or "0x" and hex digits
 //   in range     [lo, hi] of the caller, which also keeps the value inside its C++ type
 //                (parse_number<uint32_t> cannot wrap 4294967300 to 4)
 //
@@ -46,6 +47,11 @@ bool parse_number(const char* text, T lo, T hi, T* out, char* why, size_t why_by
   }
   return ok;
 }
+
+// A bit mask (dt-run --camera-valid 0x3b): decimal digits, or "0x" / "0X" and hex digits,
+// the whole text, in [0, hi]. The one form that takes hex: a mask reads naturally in it,
+// and the other parsers keep refusing "0x10" so that a count is never read as hex.
+bool parse_mask(const char* text, uint64_t hi, uint64_t* out, char* why, size_t why_bytes);
 
 // "WxH" (e.g. "640x360"): two integers as parse_unsigned reads them, w in [min_w, max],
 // h in [min_h, max].

@@ -53,6 +53,7 @@ check "golden paper encoder, first 3 blocks" tests/golden/run_golden_custom.sh "
   vit_out_idx=0,1,2 enc_layers=1 bev_h=64 bev_w=64 tok_patch=2
 check "golden tiny full mode vs PyTorch" tests/golden/run_golden_full.sh "$build" tiny 7
 check "golden tiny full mode, seed 3"  tests/golden/run_golden_full.sh "$build" tiny 3
+check "golden tiny, camera 2 dropped (tokenize + full)" tests/golden/run_golden_dropped.sh "$build" tiny 7 0x3b
 check "golden tiny full, 3D refinement" tests/golden/run_golden_full.sh "$build" tiny 5 --set occ_refine=1
 check "golden ecu-shaped heads (narrow)" tests/golden/run_golden_full.sh "$build" ecu-heads 7
 check "dt-op vs mmcv semantics"       "$py" tests/ops/test_dt_op.py --dt-op "$build/bin/dt-op"

@@ -9,13 +9,15 @@
 //
 //   dt-vis --model M.dtm --rig RIG.json --inputs IN.safetensors [-o OUT.safetensors]
 //          [--views PREFIX] [--keep-stages] [--tile N] [--frames N] [--threads N] [--kernels K]
+//          [--camera-valid MASK]
 //       Runs the model in full mode on IN's `images` [n_cams, 3, H, W]. --out writes the
 //       decoder's outputs (docs/model.md "Stage outputs", full mode), scene_tokens and
 //       decoder.token_vis, and with --keep-stages the tokenizer's stages too (the golden
 //       test). --views writes PREFIX_{input,rgb,depth,semantics,occupancy}.png: the six
 //       views in a grid (per-picture min-max scaling; semantics and occupancy as class
 //       colours, occupancy seen from above: the class of the highest non-empty voxel).
-//       --frames N runs N frames and prints the median time of one.
+//       --frames N runs N frames and prints the median time of one. --camera-valid runs them
+//       as if only the cameras of MASK had delivered (Pipeline::run(camera_valid), as dt-run).
 #include <algorithm>
 #include <map>
 #include <cmath>
@@ -210,6 +212,8 @@ struct Args {
   std::string rig_path = default_rig_path(), preset, model_path, mask_path, in_path, out_path, views, kernels = "auto";
   bool cells = false, keep = false;
   int scale = 0, tile = 64, frames = 1, threads = 1;
+  uint32_t camera_valid = 0xffffffffu;  // all (Pipeline::run's default)
+  bool camera_valid_given = false;
 };
 
 int parse_args(int argc, char** argv, Args* a) {
@@ -228,7 +232,10 @@ int parse_args(int argc, char** argv, Args* a) {
   cli.number("--frames", &a->frames, 1, 100000, "frames to run (the median time is printed)");
   cli.threads(&a->threads);
   cli.kernels(&a->kernels);
+  const CliOpt cv = cli.mask("--camera-valid", &a->camera_valid, (1u << kMaxCams) - 1,
+                             "with --inputs: cameras that delivered the frame, bit c = camera c (e.g. 0x3b)");
   if (const int rc = cli.parse(argc, argv); rc != kCliContinue) return rc;
+  a->camera_valid_given = cv.given();
   if (p.given() == m.given() || (!k.given() && !in.given())) {
     std::fprintf(stderr, "dt-vis: give one of --preset / --model, and --mask and/or --inputs (see --help)\n");
     return kExitUsage;
@@ -267,6 +274,7 @@ int main(int argc, char** argv) {
   if (in_path.empty()) return 0;
 
   // Full mode on the input frame set.
+  if (a.camera_valid_given && !(s = check_camera_valid(a.camera_valid, cfg)).ok()) return fail(s);
   ThreadPool pool(a.threads);
   PipelineOptions opts;
   opts.mode = RunMode::kFull;
@@ -289,7 +297,7 @@ int main(int argc, char** argv) {
     std::memcpy(input.data, frame.data(), input.nbytes());
     node_times.seconds.assign(static_cast<size_t>(pipe->decoder().node_count()), 0.0);
     const double t0 = now_seconds();
-    if (!(s = pipe->run()).ok()) return fail(s);
+    if (!(s = pipe->run(a.camera_valid)).ok()) return fail(s);
     times.push_back(now_seconds() - t0);
     std::map<std::string, double> frame_parts;
     for (int n = 0; n < pipe->decoder().node_count(); ++n) frame_parts[pipe->decoder().node_kind(n)] += node_times.seconds[n];

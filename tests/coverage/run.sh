@@ -23,6 +23,7 @@ run() { echo "coverage: $*"; "$@" > "$cov.run.log" 2>&1 || { echo "coverage: FAI
 run "$cov/test/dt-unit-tests"
 run tests/golden/run_golden.sh "$cov" tiny 7
 run tests/golden/run_golden_full.sh "$cov" tiny 7
+run tests/golden/run_golden_dropped.sh "$cov" tiny 7 0x3b
 run tests/golden/run_golden_custom.sh "$cov" tiny 7 enc_layers=2
 run tests/golden/run_golden_custom.sh "$cov" ecu 7 enc_layers=1 bev_h=64 bev_w=64 tok_patch=2
 run "$py" tests/ops/test_dt_op.py --dt-op "$cov/bin/dt-op"

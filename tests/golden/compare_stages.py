@@ -2,13 +2,16 @@
 """Golden test: compare the runtime's stage outputs with the PyTorch reference's.
 
     /usr/bin/python3 tests/golden/compare_stages.py --ours A.safetensors --ref B.safetensors \
-        [--require name,name,...]
+        [--require name,name,...] [--differ-from C.safetensors --differ-in name,name,...]
 
 Every tensor of REF that OURS also has is compared: shapes must be equal, neither may hold
 NaN/Inf, and max|a-b| <= 1e-4 * max|b| + 1e-5 (docs/model.md, "Stage outputs").
 Required names must be in both files; the default set is image_features.0..2, fpn.0..3,
 bev.layer{i} for every layer REF has (and every i < enc_layers when REF's __metadata__ has the
 config, as run_reference.py writes it), and scene_tokens. --require replaces that set.
+--differ-from: each --differ-in stage of OURS must also differ from C's by MORE than that
+bound: a guard for a golden of an option (dropped cameras: C is the run without it) that
+would otherwise pass when both sides ignore the option.
 Prints one line per stage and `golden: N passed, M failed`; exits 1 if anything failed.
 """
 import argparse
@@ -41,10 +44,13 @@ def main(argv=None):
     ap.add_argument("--ref", required=True, help="stage outputs of tools/reference/run_reference.py")
     ap.add_argument("--require", default=None,
                     help="comma-separated names that must be in both files (replaces the default set)")
+    ap.add_argument("--differ-from", default=None, help="stage outputs that OURS must differ from")
+    ap.add_argument("--differ-in", default="scene_tokens", help="comma-separated names for --differ-from")
     args = ap.parse_args(argv)
 
     files, metas = {}, {}
-    for what, path in (("ours", args.ours), ("ref", args.ref)):
+    sources = [("ours", args.ours), ("ref", args.ref)] + ([("differ-from", args.differ_from)] if args.differ_from else [])
+    for what, path in sources:
         try:
             files[what], metas[what] = safetensors_io.load(path)
         except (OSError, ValueError) as e:
@@ -86,6 +92,22 @@ def main(argv=None):
               f"bound={bound:.3e}  {'PASS' if ok else 'FAIL'}")
         passed += ok
         failed += not ok
+
+    if args.differ_from:
+        other = files["differ-from"]
+        for name in [n for n in args.differ_in.split(",") if n]:
+            if name not in ours or name not in other or ours[name].shape != other[name].shape:
+                print(f"{name:<24} not in both --ours and --differ-from with one shape  FAIL")
+                failed += 1
+                continue
+            a64, c64 = ours[name].astype(np.float64), other[name].astype(np.float64)
+            diff = float(np.abs(a64 - c64).max())
+            bound = REL_TOL * float(np.abs(c64).max()) + ABS_TOL
+            ok = diff > bound
+            print(f"{name:<24} differs from --differ-from: max|a-c|={diff:.3e} must exceed {bound:.3e}  "
+                  f"{'PASS' if ok else 'FAIL (the option changed nothing)'}")
+            passed += ok
+            failed += not ok
 
     only_ours = [n for n in ours if n not in ref]
     if only_ours:

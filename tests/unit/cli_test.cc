@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "host/cli.h"
@@ -60,6 +61,28 @@ TEST(ParseNumber, RealsAreFiniteDecimals) {
     EXPECT_FALSE(parses<double>(bad, -1, 1, &d)) << bad;
 }
 
+// Masks (--camera-valid) alone take hex; every other integer still refuses "0x10".
+TEST(ParseNumber, MasksAreDecimalOrHexInRange) {
+  char why[96];
+  uint64_t m = 7;
+  for (const auto& [text, value] : std::vector<std::pair<const char*, uint64_t>>{
+           {"59", 59}, {"0x3b", 0x3b}, {"0X3B", 0x3b}, {"0x0", 0}, {"0", 0}, {"0xff", 0xff}, {"255", 255}}) {
+    EXPECT_TRUE(parse_mask(text, 0xff, &m, why, sizeof why)) << text;
+    EXPECT_EQ(m, value) << text;
+  }
+  for (const char* bad : {"", "0x", "x3b", "0x3g", "3b", "-1", "+3", " 0x3b", "0x3b ", "0x100", "256", "0b101", "1e2"}) {
+    m = 7;
+    EXPECT_FALSE(parse_mask(bad, 0xff, &m, why, sizeof why)) << bad;
+    EXPECT_EQ(m, 7u) << "unchanged on failure: " << bad;
+    EXPECT_STREQ(why, "expected a bit mask in [0, 0xff] (decimal or 0x hex)");
+  }
+  EXPECT_FALSE(parse_mask("0x10000000000000000", UINT64_MAX, &m, why, sizeof why)) << "17 hex digits overflow";
+  EXPECT_TRUE(parse_mask("0xffffffffffffffff", UINT64_MAX, &m, why, sizeof why));
+  EXPECT_EQ(m, UINT64_MAX);
+  uint32_t n = 0;
+  EXPECT_FALSE(parses<uint32_t>("0x10", 0, 100, &n)) << "counts stay decimal";
+}
+
 TEST(ParseNumber, StatusNamesTheOptionTheTextAndTheRange) {
   uint64_t v = 0;
   const Status st = parse_number<uint64_t>("--seed", "abc\x01", 0, 100, &v);
@@ -93,6 +116,23 @@ TEST(Cli, NumbersGoThroughTheStrictParser) {
   EXPECT_EQ(seed, 1000u) << "the last of a repeated option counts";
   EXPECT_EQ(ms, 1000.0);
   EXPECT_EQ(threads, 3);
+}
+
+TEST(Cli, MaskOptionReadsHexAndRefusesBitsAboveItsRange) {
+  {
+    Cli cli("dt-test", "test");
+    uint32_t valid = 0xffffffffu;
+    cli.mask("--camera-valid", &valid, 0xff, "cameras");
+    ASSERT_EQ(run(cli, {"--camera-valid", "0x3b"}), kCliContinue);
+    EXPECT_EQ(valid, 0x3bu);
+  }
+  for (const char* bad : {"0x100", "0x3g", "abc", "-1"}) {
+    Cli cli("dt-test", "test");
+    uint32_t valid = 0xffffffffu;
+    cli.mask("--camera-valid", &valid, 0xff, "cameras");
+    EXPECT_EQ(run(cli, {"--camera-valid", bad}), kExitUsage) << bad;
+    EXPECT_EQ(valid, 0xffffffffu) << bad;
+  }
 }
 
 TEST(Cli, HelpAndVersionExitZeroAndMistakesExitTwo) {

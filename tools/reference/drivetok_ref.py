@@ -8,6 +8,7 @@ Entry points:
     check_weights(weights, cfg)          raises ValueError on a missing / misshaped tensor
     load_rig(path_or_dict, cfg)          rig JSON -> list of cameras (validated)
     compute_geometry(cfg, cams)          lidar2img, ref_cam, visible_any, count (§3)
+    drop_cameras(geom, camera_valid)     the same with the cameras of a frame's missing bits removed
     forward(weights, cfg, geom, images)  -> {stage name: tensor}, names/layouts of "Stage outputs"
 """
 import json
@@ -337,6 +338,17 @@ def compute_geometry(cfg, cams):
     visible_any = vis.any(-1)
     return {"lidar2img": l2i, "ref_cam": np.stack([u, v], -1).astype(np.float32), "vis": vis,
             "visible_any": visible_any, "count": visible_any.sum(0).astype(np.int64)}
+
+
+def drop_cameras(geom, camera_valid):
+    """§4 for a frame that camera c did not deliver (bit c of camera_valid clear): c's visibility
+    is removed, so no cell samples it, and count is recomputed over the cameras that remain.
+    Returns a new geometry dict; lidar2img and ref_cam are unchanged."""
+    n_cams = geom["visible_any"].shape[0]
+    delivered = ((np.int64(camera_valid) >> np.arange(n_cams)) & 1) == 1           # [n_cams] bool
+    visible_any = geom["visible_any"] & delivered[:, None]
+    return {**geom, "vis": geom["vis"] & delivered[:, None, None], "visible_any": visible_any,
+            "count": visible_any.sum(0).astype(np.int64)}
 
 
 def bev_pos_features(cfg):

@@ -2,7 +2,8 @@
 """Run the PyTorch reference tokenizer and write every stage output (docs/model.md, "Stage outputs").
 
     /usr/bin/python3 tools/reference/run_reference.py --weights W.safetensors --rig RIG.json \
-        --inputs IN.safetensors --out OUT.safetensors [--threads N] [--with-geometry] [--mode full]
+        --inputs IN.safetensors --out OUT.safetensors [--threads N] [--with-geometry] [--mode full] \
+        [--camera-valid MASK]
 
 IN holds `images` float32 [n_cams, 3, img_h, img_w] (already normalised). The config is the
 weights file's __metadata__["config"]. OUT holds float32 tensors: image_features.{0,1,2},
@@ -13,6 +14,9 @@ With --mode full (docs/model.md §6, §7; tools/reference/decoder_ref.py) OUT al
 decoder's and heads' outputs: decoder.token_vis (0/1), decoder.rays, decoder.view_init,
 decoder.cls, decoder.scene_tokens, decoder.view_tokens, heads.occupancy, heads.rgb,
 heads.depth, heads.depth_affine, heads.semantics.
+--camera-valid MASK (decimal or 0x hex, bit c = camera c; default all): the frame as if only
+those cameras delivered it (drivetok_ref.drop_cameras: a missing camera's visibility removed,
+the per-cell count recomputed); the decoder's mask stays the rig's (docs/decoder.md).
 Exits 1 with a message on bad input.
 """
 import argparse
@@ -34,6 +38,16 @@ def fail(msg):
     sys.exit(1)
 
 
+def camera_mask(text):
+    """--camera-valid: decimal digits or 0x and hex digits, as dt-run reads it."""
+    hex_ = text[:2] in ("0x", "0X")
+    digits = text[2:] if hex_ else text
+    ok = digits != "" and all(ch in ("0123456789abcdefABCDEF" if hex_ else "0123456789") for ch in digits)
+    if not ok:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a bit mask (decimal or 0x hex)")
+    return int(digits, 16 if hex_ else 10)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--weights", required=True, help="weights .safetensors with __metadata__['config']")
@@ -44,6 +58,8 @@ def main(argv=None):
     ap.add_argument("--with-geometry", action="store_true", help="also write geometry.* tensors")
     ap.add_argument("--mode", choices=("tokenize", "full"), default="tokenize",
                     help="full: also run the decoder and heads (docs/model.md §6, §7)")
+    ap.add_argument("--camera-valid", type=camera_mask, default=None, metavar="MASK",
+                    help="cameras that delivered the frame, bit c = camera c (default: all)")
     args = ap.parse_args(argv)
     if args.threads is not None:
         if args.threads < 1:
@@ -97,6 +113,10 @@ def main(argv=None):
         fail(f"{args.inputs}: images contain NaN or Inf")
 
     geom = ref.compute_geometry(cfg, cams)
+    if args.camera_valid is not None:
+        if args.camera_valid >> cfg["n_cams"]:
+            fail(f"--camera-valid {args.camera_valid:#x} has bits above camera {cfg['n_cams'] - 1}")
+        geom = ref.drop_cameras(geom, args.camera_valid)
     out = ref.forward(W, cfg, geom, torch.from_numpy(images))
     if args.mode == "full":
         vgeom = dec.compute_view_geometry(cfg, cams)
