@@ -11,11 +11,13 @@
 #include <vector>
 
 #include "host/rig_file.h"
+#include "host/synthetic_scene.h"
 #include "runtime/core/config.h"
 #include "runtime/geometry/geometry.h"
 #include "runtime/geometry/view_geometry.h"
 #include "runtime/graph/decoder_tiles.h"
 #include "runtime/kernels/ref/masked_attention.h"
+#include "runtime/kernels/ref/msda.h"
 #include "tests/unit/test_rig.h"
 
 namespace dtrt {
@@ -78,6 +80,98 @@ TEST(PluckerRays, UnitDirectionMomentAndReprojection) {
   const size_t centre = (cfg_hp(c) / 2) * cfg_wp(c) + cfg_wp(c) / 2;
   EXPECT_GT(rays[centre * 6], 0.95f);                        // CAM_FRONT
   EXPECT_LT(rays[(3 * cfg_np(c) + centre) * 6], -0.95f);     // CAM_BACK
+}
+
+// The pixel-centre convention (docs/model.md §3, "Pixel coordinates"): K maps a point to
+// continuous image coordinates in which pixel (i, j) covers [i, i+1) × [j, j+1) and has its
+// centre at (i + 0.5, j + 0.5). A camera of the tiny input size whose K needs no resize,
+// looking along +x: fx = fy = 100, principal point (88, 24) = the centre of patch (5, 1)
+// in that convention (16·5 + 8, 16·1 + 8); under the other convention (centres at integers)
+// the patch centre would be at 16·px + 7.5 and this ray 0.005 rad off.
+Rig pixel_centre_rig() {
+  Rig rig = nuscenes6();
+  RigCamera& cam = rig.cams[0];
+  cam.width = 176, cam.height = 64;
+  const double K[9] = {100, 0, 88, 0, 100, 24, 0, 0, 1};
+  std::memcpy(cam.K, K, sizeof K);
+  // cam→ego: camera z (forward) → ego +x, camera x (right) → ego −y, camera y (down) → ego −z.
+  const double q[4] = {0.5, -0.5, 0.5, -0.5}, t[3] = {1.5, 0.0, 1.6};
+  std::memcpy(cam.rotation, q, sizeof q);
+  std::memcpy(cam.translation, t, sizeof t);
+  return rig;
+}
+
+TEST(PixelCentres, PatchRayIsTheAnalyticRayThroughThePatchCentre) {
+  const ModelConfig c = preset("tiny");
+  const Rig rig = pixel_centre_rig();
+  const uint32_t hp = cfg_hp(c), wp = cfg_wp(c);
+  std::vector<float> rays(static_cast<size_t>(c.n_cams) * hp * wp * 6);
+  compute_plucker_rays(c, rig, rays.data());
+  for (uint32_t py = 0; py < hp; ++py)
+    for (uint32_t px = 0; px < wp; ++px) {
+      // Written out for this K and rotation: ego direction (1, −(u − 88)/100, −(v − 24)/100).
+      const double u = 16.0 * px + 8.0, v = 16.0 * py + 8.0;
+      const Eigen::Vector3d d = Eigen::Vector3d(1.0, -(u - 88.0) / 100.0, -(v - 24.0) / 100.0).normalized();
+      const Eigen::Vector3d m = Eigen::Vector3d(1.5, 0.0, 1.6).cross(d);
+      const float* r = &rays[(static_cast<size_t>(py) * wp + px) * 6];
+      for (int i = 0; i < 3; ++i) {
+        EXPECT_NEAR(r[i], d(i), 1e-6) << "patch (" << px << ", " << py << ") direction " << i;
+        EXPECT_NEAR(r[3 + i], m(i), 1e-6) << "patch (" << px << ", " << py << ") moment " << i;
+      }
+      // The synthetic renderer's ray through the same continuous position (it renders pixel
+      // (u, v) through (u + 0.5, v + 0.5)): the 16 pixel centres 16·px + k + 0.5 of a patch
+      // average to 16·px + 8, and K⁻¹ is affine, so this is the patch's mean pixel ray.
+      double o[3], dr[3];
+      ASSERT_TRUE(camera_pixel_ray(rig.cams[0], c.img_h, c.img_w, u, v, o, dr).ok());
+      for (int i = 0; i < 3; ++i) EXPECT_NEAR(r[i], dr[i], 1e-6);
+    }
+  const float* straight = &rays[(1 * wp + 5) * 6];  // patch (5, 1): the principal point
+  EXPECT_EQ(straight[0], 1.0f);
+  EXPECT_EQ(straight[1], 0.0f);
+  EXPECT_EQ(straight[2], 0.0f);
+}
+
+// The encoder's projection and sampling use the same convention: a point on the ray through
+// patch (px, py)'s centre projects (lidar2img, §3) to u = 16·px + 8, and the cross-attention's
+// sampling (u/W, mmcv's align_corners = False: feature x of a W_l-wide level at (x + 0.5)/W_l)
+// reads the stride-16 feature (px, py) alone, and on the stride-8 level the mean of the four
+// features whose centres (8·x + 4) surround it.
+TEST(PixelCentres, ProjectionAndSamplingPutThePatchCentreOnItsFeature) {
+  const ModelConfig c = preset("tiny");
+  const Rig rig = pixel_centre_rig();
+  const uint32_t hp = cfg_hp(c), wp = cfg_wp(c);
+  std::vector<float> rays(static_cast<size_t>(c.n_cams) * hp * wp * 6);
+  compute_plucker_rays(c, rig, rays.data());
+  double l2i[16];
+  camera_lidar2img(rig.cams[0], c.img_w, c.img_h, l2i);
+  const Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> M(l2i);
+  // Two levels, value(x, y) = x + 100·y: level 0 stride 8 (2hp × 2wp), level 1 stride 16.
+  const int32_t hw[4] = {static_cast<int32_t>(2 * hp), static_cast<int32_t>(2 * wp), static_cast<int32_t>(hp),
+                         static_cast<int32_t>(wp)};
+  const int64_t start[2] = {0, 4 * hp * wp};
+  std::vector<float> value;
+  for (int l = 0; l < 2; ++l)
+    for (int32_t y = 0; y < hw[2 * l]; ++y)
+      for (int32_t x = 0; x < hw[2 * l + 1]; ++x) value.push_back(static_cast<float>(x + 100 * y));
+  const ref::MsdaLevels levels{2, hw, start};
+  for (const auto& [px, py] : {std::pair<uint32_t, uint32_t>{0, 0}, {3, 2}, {5, 1}, {10, 3}}) {
+    const float* r = &rays[(static_cast<size_t>(py) * wp + px) * 6];
+    const Eigen::Vector3d X = Eigen::Vector3d(1.5, 0.0, 1.6) + 10.0 * Eigen::Vector3d(r[0], r[1], r[2]);
+    const Eigen::Vector4d q = M * Eigen::Vector4d(X(0), X(1), X(2), 1.0);
+    const double u = q(0) / q(2), v = q(1) / q(2);
+    EXPECT_NEAR(u, 16.0 * px + 8.0, 1e-4);
+    EXPECT_NEAR(v, 16.0 * py + 8.0, 1e-4);
+    for (int l = 0; l < 2; ++l) {
+      // One head, one point, weight 1, on level l only (the other level's weight 0).
+      const float loc[4] = {static_cast<float>(u / c.img_w), static_cast<float>(v / c.img_h),
+                            static_cast<float>(u / c.img_w), static_cast<float>(v / c.img_h)};
+      const float aw[2] = {l == 0 ? 1.0f : 0.0f, l == 1 ? 1.0f : 0.0f};
+      float out = 0;
+      ref::msda_f32(value.data(), levels, 1, 1, loc, aw, 1, 1, &out, false);
+      const double want = l == 1 ? px + 100.0 * py : (2.0 * px + 0.5) + 100.0 * (2.0 * py + 0.5);
+      EXPECT_NEAR(out, want, 2e-3) << "level " << l << ", patch (" << px << ", " << py << ")";
+    }
+  }
 }
 
 // M recomputed here the long way: the camera frame by hand (Rᵀ(X − t)), then the pinhole.
