@@ -228,5 +228,49 @@ TEST(Arena, BytesNeededOverheadIsSmallAndConstant) {
   EXPECT_EQ(Arena::bytes_needed(size_t{1} << 30, 65), (size_t{1} << 30) + 128 + overhead);
 }
 
+// The three guards (before the planned region, between it and the persistent data, after
+// the persistent data) catch a write into any one of their bytes; a null arena has nothing
+// to guard. And contains() accepts exactly the ranges inside [begin, end].
+TEST(Arena, GuardsCatchAWriteIntoAnyOfThemAndContainsIsExact) {
+  const size_t planned = 256, persistent = 128;
+  Storage s(Arena::bytes_needed(planned, persistent));
+  Arena a;
+  a.reset(s.aligned(), Arena::bytes_needed(planned, persistent));
+  ASSERT_TRUE(a.reserve_planned(planned));
+  uint8_t* p = static_cast<uint8_t*>(a.alloc_persistent(persistent));
+  ASSERT_NE(p, nullptr);
+  a.arm_canaries();
+  EXPECT_TRUE(a.canaries_intact());
+  uint8_t* const begin = a.planned_base();
+  uint8_t* const end = p + persistent;
+  // The byte just outside each region: below the planned base, just past the planned
+  // region, just past the persistent data (the last byte of each 64-byte guard too).
+  for (uint8_t* g : {begin - 1, begin - 64, begin + planned, begin + planned + 63, end, end + 63}) {
+    const uint8_t keep = *g;
+    *g = static_cast<uint8_t>(keep ^ 0x01);
+    EXPECT_FALSE(a.canaries_intact()) << "guard byte at offset " << (g - begin);
+    *g = keep;
+    EXPECT_TRUE(a.canaries_intact());
+  }
+  // Writing inside the regions is not a guard violation.
+  begin[0] = begin[planned - 1] = p[0] = p[persistent - 1] = 0x5a;
+  EXPECT_TRUE(a.canaries_intact());
+
+  EXPECT_TRUE(a.contains(begin, 0));
+  EXPECT_TRUE(a.contains(begin, static_cast<size_t>(end - begin)));
+  EXPECT_TRUE(a.contains(end, 0));
+  EXPECT_FALSE(a.contains(begin, static_cast<size_t>(end - begin) + 1));
+  EXPECT_FALSE(a.contains(begin - 1, 1));
+  EXPECT_FALSE(a.contains(end + 1, 0));
+  // The tail cannot grow into the planned region and its guard.
+  EXPECT_EQ(a.alloc_persistent(64), nullptr);
+
+  Arena none;
+  none.reset(nullptr, 0);
+  none.arm_canaries();  // nothing to write
+  EXPECT_TRUE(none.canaries_intact());
+  EXPECT_FALSE(none.contains(begin, 0));
+}
+
 }  // namespace
 }  // namespace dtrt

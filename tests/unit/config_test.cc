@@ -283,6 +283,104 @@ TEST(Config, ValidateRejectsWithTheFieldNamed) {
   EXPECT_TRUE(rejects(c, "preset"));
 }
 
+// Every range check of validate_config / validate_heads, each side of each range, with the
+// exact message (the part after "bad model file: "): a malformed model file is rejected for
+// the right reason and names the field and its value. One field changed per row, on the
+// tiny preset (a dinov3 encoder with a decoder, so the heads block is checked too).
+struct BadField {
+  const char* message;
+  void (*mutate)(ModelConfig*);
+};
+const BadField kBadFields[] = {
+    {"config: img_h 16 must be a multiple of 16 in [32, 4096]", [](ModelConfig* c) { c->img_h = 16; }},
+    {"config: img_h 4112 must be a multiple of 16 in [32, 4096]", [](ModelConfig* c) { c->img_h = 4112; }},
+    {"config: img_w 16 must be a multiple of 16 in [32, 4096]", [](ModelConfig* c) { c->img_w = 16; }},
+    {"config: img_w 4112 must be a multiple of 16 in [32, 4096]", [](ModelConfig* c) { c->img_w = 4112; }},
+    {"config: vit_dim 0 out of range", [](ModelConfig* c) { c->vit_dim = 0; }},
+    {"config: vit_dim 4098 out of range", [](ModelConfig* c) { c->vit_dim = 4098; }},
+    {"config: vit_dim 64 not divisible by vit_heads 0", [](ModelConfig* c) { c->vit_heads = 0; }},
+    {"config: vit_depth 0 out of range", [](ModelConfig* c) { c->vit_depth = 0; }},
+    {"config: vit_depth 65 out of range", [](ModelConfig* c) { c->vit_depth = 65; }},
+    {"config: vit_mlp 0 out of range", [](ModelConfig* c) { c->vit_mlp = 0; }},
+    {"config: vit_mlp 16385 out of range", [](ModelConfig* c) { c->vit_mlp = 16385; }},
+    {"config: vit_kind 2 unknown (0 dinov3, 1 learned position table)", [](ModelConfig* c) { c->vit_kind = 2; }},
+    {"config: vit_ln_eps must be in (0, 0.01)", [](ModelConfig* c) { c->vit_ln_eps = std::nanf(""); }},
+    {"config: vit_ln_eps must be in (0, 0.01)", [](ModelConfig* c) { c->vit_ln_eps = 0.0f; }},
+    {"config: vit_ln_eps must be in (0, 0.01)", [](ModelConfig* c) { c->vit_ln_eps = 0.01f; }},
+    {"config: vit_registers 17 above 16", [](ModelConfig* c) { c->vit_registers = 17; }},
+    {"config: vit head dim 34 must be a multiple of 4 for 2D RoPE", [](ModelConfig* c) { c->vit_dim = 68; }},
+    {"config: vit_rope_theta must be in (1, 1e9)", [](ModelConfig* c) { c->vit_rope_theta = std::nanf(""); }},
+    {"config: vit_rope_theta must be in (1, 1e9)", [](ModelConfig* c) { c->vit_rope_theta = 1.0f; }},
+    {"config: vit_rope_theta must be in (1, 1e9)", [](ModelConfig* c) { c->vit_rope_theta = 1e9f; }},
+    {"config: vit_registers 4: the learned-position encoder has none",
+     [](ModelConfig* c) { c->vit_kind = static_cast<uint32_t>(VitKind::kLearnedPos); }},
+    {"config: vit_rope_theta must be 0 for the learned-position encoder",
+     [](ModelConfig* c) { c->vit_kind = static_cast<uint32_t>(VitKind::kLearnedPos), c->vit_registers = 0; }},
+    {"config: vit_out_idx[0] = 4 not below depth 4", [](ModelConfig* c) { c->vit_out_idx[0] = 4; }},
+    {"config: vit_out_idx[1] = 9 not below depth 4", [](ModelConfig* c) { c->vit_out_idx[1] = 9; }},
+    {"config: c_bev 4 out of range", [](ModelConfig* c) { c->c_bev = 4; }},
+    {"config: c_bev 4104 out of range", [](ModelConfig* c) { c->c_bev = 4104; }},
+    {"config: c_bev 64 not divisible by ca_heads 0", [](ModelConfig* c) { c->ca_heads = 0; }},
+    {"config: c_bev 64 not divisible by sa_heads 0", [](ModelConfig* c) { c->sa_heads = 0; }},
+    {"config: c_bev 64 not divisible by sa_heads 7", [](ModelConfig* c) { c->sa_heads = 7; }},
+    {"config: sa_points 0 out of range", [](ModelConfig* c) { c->sa_points = 0; }},
+    {"config: sa_points 65 out of range", [](ModelConfig* c) { c->sa_points = 65; }},
+    {"config: z_anchors 0 out of range", [](ModelConfig* c) { c->z_anchors = 0; }},
+    {"config: z_anchors 17 out of range", [](ModelConfig* c) { c->z_anchors = 17; }},
+    {"config: ca_points 0 must be a multiple of z_anchors 4", [](ModelConfig* c) { c->ca_points = 0; }},
+    {"config: ca_points 68 must be a multiple of z_anchors 4", [](ModelConfig* c) { c->ca_points = 68; }},
+    {"config: pos_freqs 0 out of range", [](ModelConfig* c) { c->pos_freqs = 0; }},
+    {"config: pos_freqs 17 out of range", [](ModelConfig* c) { c->pos_freqs = 17; }},
+    {"config: enc_layers 0 out of range", [](ModelConfig* c) { c->enc_layers = 0; }},
+    {"config: enc_layers 33 out of range", [](ModelConfig* c) { c->enc_layers = 33; }},
+    {"config: ffn_dim 0 out of range", [](ModelConfig* c) { c->ffn_dim = 0; }},
+    {"config: ffn_dim 16385 out of range", [](ModelConfig* c) { c->ffn_dim = 16385; }},
+    {"config: bev 0x0 must be 32*tok_patch (0) square", [](ModelConfig* c) { c->tok_patch = 0, c->bev_h = c->bev_w = 0; }},
+    {"config: bev 544x544 must be 32*tok_patch (17) square",
+     [](ModelConfig* c) { c->tok_patch = 17, c->bev_h = c->bev_w = 544; }},
+    {"config: bev 64x32 must be 32*tok_patch (2) square", [](ModelConfig* c) { c->bev_w = 32; }},
+    {"config: bev 32x64 must be 32*tok_patch (2) square", [](ModelConfig* c) { c->bev_h = 32; }},
+    {"config: c_tok 0 out of range", [](ModelConfig* c) { c->c_tok = 0; }},
+    {"config: c_tok 4097 out of range", [](ModelConfig* c) { c->c_tok = 4097; }},
+    {"config: reserved[0] is 1, must be 0", [](ModelConfig* c) { c->reserved[0] = 1; }},
+    {"config: reserved[5] is 7, must be 0", [](ModelConfig* c) { c->reserved[5] = 7; }},
+    {"config: pc_range is empty", [](ModelConfig* c) { c->pc_range[3] = c->pc_range[0]; }},
+    {"config: pc_range is empty", [](ModelConfig* c) { c->pc_range[4] = c->pc_range[1] - 1.0f; }},
+    {"config: pc_range is empty", [](ModelConfig* c) { c->pc_range[5] = c->pc_range[2]; }},
+    // The heads block (a config with a decoder).
+    {"config: head_levels[0] = 0 not in [1, 4096]", [](ModelConfig* c) { c->head_levels[0] = 0; }},
+    {"config: head_levels[2] = 4097 not in [1, 4096]", [](ModelConfig* c) { c->head_levels[2] = 4097; }},
+    {"config: head_fuse 4097 not in [1, 4096]", [](ModelConfig* c) { c->head_fuse = 4097; }},
+    {"config: head_up[0] = 0 not in [1, 4096]", [](ModelConfig* c) { c->head_up[0] = 0; }},
+    {"config: occ_dim 0 not in [1, 4096]", [](ModelConfig* c) { c->occ_dim = 0; }},
+    {"config: occ_dim 4097 not in [1, 4096]", [](ModelConfig* c) { c->occ_dim = 4097; }},
+    {"config: occ_vol_dim 0 not in [1, 1024]", [](ModelConfig* c) { c->occ_vol_dim = 0; }},
+    {"config: occ_vol_dim 1025 not in [1, 1024]", [](ModelConfig* c) { c->occ_vol_dim = 1025; }},
+    {"config: occ_dim 2 too small to halve over 3 stages", [](ModelConfig* c) { c->occ_dim = 2, c->occ_up = 3; }},
+    {"config: occ_refine 9 not in [0, 8]", [](ModelConfig* c) { c->occ_refine = 9; }},
+    {"config: occ_grid[0] = 1025 not in [1, 1024]", [](ModelConfig* c) { c->occ_grid[0] = 1025; }},
+    {"config: occ_range[5] not finite", [](ModelConfig* c) { c->occ_range[5] = std::nanf(""); }},
+    {"config: occ_range is empty", [](ModelConfig* c) { c->occ_range[3] = c->occ_range[0]; }},
+    {"config: occ_range is empty", [](ModelConfig* c) { c->occ_range[5] = c->occ_range[2] - 1.0f; }},
+};
+
+TEST(Config, EveryRangeCheckGivesItsOwnMessage) {
+  ModelConfig c = preset("tiny");
+  ASSERT_TRUE(validate_config(c).ok());
+  for (const BadField& f : kBadFields) {
+    c = preset("tiny");
+    f.mutate(&c);
+    const Status st = validate_config(c);
+    EXPECT_EQ(st.code, StatusCode::kBadModelFile) << f.message;
+    EXPECT_EQ(std::string(st.message), std::string("bad model file: ") + f.message);
+  }
+  // The learned-position encoder passes with no registers and theta 0 (the rows above fail
+  // for exactly those two fields).
+  c = preset("tiny");
+  c.vit_kind = static_cast<uint32_t>(VitKind::kLearnedPos), c.vit_registers = 0, c.vit_rope_theta = 0.0f;
+  EXPECT_TRUE(validate_config(c).ok()) << validate_config(c).message;
+}
+
 TEST(Config, HeadsBlockIsValidatedOnlyWithADecoder) {
   ModelConfig c = preset("tiny");
   c.head_fuse = 0;

@@ -274,6 +274,28 @@ TEST(Pipeline, TokenizerOnlyFileRunsInTokenizeModeOnly) {
   EXPECT_NE(std::string(st.message).find("heads.occ.up.0.bias"), std::string::npos) << st.message;
 }
 
+// Init refuses an unparsed model, a null arena and a malformed rig (checked before any
+// persistent data is written), in both modes, with the reason.
+TEST(Pipeline, InitRefusesAnUnparsedModelANullArenaAndABadRig) {
+  const ModelBytes& m = full_model();
+  for (const PipelineOptions& o : {PipelineOptions(), full_opts()}) {
+    std::unique_ptr<Pipeline> p(new Pipeline);
+    ASSERT_TRUE(p->plan(m.file.config, o).ok());
+    std::vector<uint8_t> arena(p->required_arena_bytes());
+    EXPECT_STREQ(p->init(ModelFile(), nuscenes6(), arena.data(), arena.size(), o).message,
+                 "invalid argument: model file not parsed");
+    const std::string null_arena = p->init(m.file, nuscenes6(), nullptr, arena.size(), o).message;
+    EXPECT_EQ(null_arena.rfind("arena too small: arena is " + std::to_string(arena.size()) + " bytes, this model and rig need ", 0),
+              0u) << null_arena;
+    Rig bad = nuscenes6();
+    bad.cams[0].K[8] = 2.0;
+    EXPECT_STREQ(p->init(m.file, bad, arena.data(), arena.size(), o).message,
+                 "bad rig: camera 0 (CAM_FRONT): K must have last row [0, 0, 1]");
+    EXPECT_FALSE(p->run().ok()) << "no run after a failed init";
+    EXPECT_TRUE(p->init(m.file, nuscenes6(), arena.data(), arena.size(), o).ok());
+  }
+}
+
 TEST(Pipeline, ModeNames) {
   RunMode m;
   EXPECT_TRUE(parse_run_mode("full", &m));
@@ -282,6 +304,7 @@ TEST(Pipeline, ModeNames) {
   EXPECT_EQ(m, RunMode::kTokenize);
   EXPECT_FALSE(parse_run_mode("Full", &m));
   EXPECT_STREQ(run_mode_name(RunMode::kFull), "full");
+  EXPECT_STREQ(run_mode_name(RunMode::kTokenize), "tokenize");
 }
 
 }  // namespace

@@ -158,6 +158,12 @@ TEST_P(GeometryTest, CellCentresAndAnchors) {
   for (uint32_t k = 0; k < 4; ++k) EXPECT_NEAR(z_anchor(cfg_, k), z[k], 1e-12) << k;
   EXPECT_NEAR(z_anchor(cfg_, 1), -2.1666667, 1e-6);
   EXPECT_NEAR(z_anchor(cfg_, 2), 0.1666667, 1e-6);
+  // One anchor: numpy's linspace(0.5, H - 0.5, 1) is [0.5] (its start), so z0 + 0.5, as the
+  // reference's pillar_heights gives; not the middle of the range.
+  ModelConfig one = cfg_;
+  one.z_anchors = 1;
+  ASSERT_TRUE(validate_config(one).ok());
+  EXPECT_EQ(z_anchor(one, 0), -4.5);
 }
 
 TEST_P(GeometryTest, ReferencePointsVisibilityAndCounts) {

@@ -11,6 +11,8 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "host/rig_file.h"
@@ -332,6 +334,103 @@ TEST(Preprocess, ShortFramesAndBadLayoutsAreErrors) {
   ASSERT_TRUE(plan_resize_crop(32, 16, 16, 8, &g).ok());
   EXPECT_FALSE(preprocess_plan(fr.layout, g, Normalization(), "scalar", mem.data(), mem.size() - 65, &plan).ok());
   EXPECT_TRUE(preprocess_plan(fr.layout, g, Normalization(), "scalar", mem.data(), mem.size(), &plan).ok());
+}
+
+// Each validation of a layout, a resize/crop and a plan, with its exact message: a camera
+// chain set up wrongly is refused for the right reason, before any frame (the checks the
+// test above only asserts to fail).
+TEST(Preprocess, EveryValidationGivesItsOwnMessage) {
+  auto layout_msg = [](PixelFormat f, uint32_t w, uint32_t h, uint32_t s0, uint32_t s1, uint32_t matrix = 0) {
+    ImageLayout l;
+    l.format = f, l.width = w, l.height = h, l.stride[0] = s0, l.stride[1] = s1;
+    l.matrix = static_cast<YuvMatrix>(matrix);
+    return std::string(validate_image_layout(l).message);
+  };
+  EXPECT_EQ(layout_msg(PixelFormat::kYUYV, 32, 16, 64, 0, 4), "invalid argument: image layout: unknown YUV matrix 4");
+  for (const auto& [w, h] : {std::pair<uint32_t, uint32_t>{2, 16}, {32, 1}, {16386, 16}, {32, 16385}})
+    EXPECT_EQ(layout_msg(PixelFormat::kRGB24, w, h, 3 * w, 0),
+              "invalid argument: image layout: " + std::to_string(w) + "x" + std::to_string(h) +
+                  " outside 4x2..16384x16384");
+  EXPECT_EQ(layout_msg(PixelFormat::kNV12, 32, 15, 32, 32), "invalid argument: image layout: NV12 needs an even size, got 32x15");
+  EXPECT_EQ(layout_msg(PixelFormat::kUYVY, 31, 16, 64, 0), "invalid argument: image layout: UYVY needs an even size, got 31x16");
+  EXPECT_EQ(layout_msg(PixelFormat::kYUYV, 32, 15, 64, 0), "") << "packed 4:2:2 may have an odd height";
+  EXPECT_EQ(layout_msg(PixelFormat::kNV12, 32, 16, 32, 31),
+            "invalid argument: image layout: NV12 32x16 plane 1 stride 31 < row of 32 bytes");
+  EXPECT_EQ(layout_msg(PixelFormat::kBGR24, 32, 16, 95, 0),
+            "invalid argument: image layout: BGR24 32x16 plane 0 stride 95 < row of 96 bytes");
+  for (uint32_t m = 0; m < 4; ++m) EXPECT_EQ(layout_msg(PixelFormat::kYUYV, 32, 16, 64, 0, m), "") << m;
+  EXPECT_STREQ(pixel_format_name(static_cast<PixelFormat>(9)), "unknown");
+  ImageLayout nv12;
+  nv12.format = PixelFormat::kNV12, nv12.width = 32, nv12.height = 16, nv12.stride[0] = nv12.stride[1] = 40;
+  EXPECT_EQ(image_plane_bytes(nv12, 1), 40u * 7 + 32) << "UV plane: 8 rows";
+  EXPECT_EQ(image_plane_bytes(nv12, 2), 0u);
+  EXPECT_EQ(image_plane_bytes(nv12, -1), 0u);
+
+  ResizeCrop g;
+  g.src_w = 64, g.src_h = 32, g.resized_w = 32, g.resized_h = 16, g.out_w = 16, g.out_h = 8;
+  EXPECT_EQ(std::string(validate_resize_crop(g).message), "");
+  const std::string sizes = "invalid argument: resize/crop: sizes must be in 1..16384 (src ";
+  ResizeCrop b = g;
+  b.resized_h = 0;
+  EXPECT_EQ(std::string(validate_resize_crop(b).message), sizes + "64x32, resized 32x0, out 16x8)");
+  b = g;
+  b.src_w = 16385;
+  EXPECT_EQ(std::string(validate_resize_crop(b).message), sizes + "16385x32, resized 32x16, out 16x8)");
+  b = g;
+  b.crop_x = 17;
+  EXPECT_EQ(std::string(validate_resize_crop(b).message),
+            "invalid argument: resize/crop: window 16x8 at (17, 0) outside the resized 32x16");
+  b = g;
+  b.crop_y = 9;
+  EXPECT_EQ(std::string(validate_resize_crop(b).message),
+            "invalid argument: resize/crop: window 16x8 at (0, 9) outside the resized 32x16");
+
+  EXPECT_STREQ(plan_resize_crop(64, 32, 16, 8, nullptr).message, "invalid argument: plan_resize_crop: null output");
+  EXPECT_STREQ(plan_resize_crop(64, 32, 16385, 8, &b).message,
+               "invalid argument: plan_resize_crop: sizes 64x32 -> 16385x8 out of range");
+  EXPECT_STREQ(plan_resize_crop(64, 0, 16, 8, &b).message, "invalid argument: plan_resize_crop: sizes 64x0 -> 16x8 out of range");
+
+  ImageLayout l;
+  l.format = PixelFormat::kRGB24, l.width = 64, l.height = 32, l.stride[0] = 192;
+  std::vector<uint8_t> mem(preprocess_plan_bytes(16, 8));
+  PreprocessPlan plan;
+  EXPECT_STREQ(preprocess_plan(l, g, Normalization(), "scalar", nullptr, mem.size(), &plan).message,
+               "invalid argument: preprocess_plan: null argument");
+  EXPECT_STREQ(preprocess_plan(l, g, Normalization(), "scalar", mem.data(), mem.size(), nullptr).message,
+               "invalid argument: preprocess_plan: null argument");
+  ImageLayout bad = l;
+  bad.stride[0] = 10;
+  EXPECT_NE(std::strstr(preprocess_plan(bad, g, Normalization(), "scalar", mem.data(), mem.size(), &plan).message,
+                        "stride 10 < row of 192"), nullptr);
+  b = g;
+  b.crop_x = 20;
+  EXPECT_NE(std::strstr(preprocess_plan(l, b, Normalization(), "scalar", mem.data(), mem.size(), &plan).message,
+                        "window 16x8 at (20, 0)"), nullptr);
+  b = g;
+  b.src_h = 30;
+  EXPECT_STREQ(preprocess_plan(l, b, Normalization(), "scalar", mem.data(), mem.size(), &plan).message,
+               "invalid argument: preprocess_plan: geometry is for 64x30, frames are 64x32");
+  for (int c = 0; c < 3; ++c) {
+    Normalization n;
+    n.std[c] = c == 0 ? 0.0f : c == 1 ? INFINITY : 0.5f;
+    if (c == 2) n.mean[c] = NAN;
+    const std::string m = preprocess_plan(l, g, n, "scalar", mem.data(), mem.size(), &plan).message;
+    EXPECT_EQ(m.rfind("invalid argument: preprocess_plan: channel " + std::to_string(c) + " mean/std ", 0), 0u) << m;
+  }
+  EXPECT_STREQ(preprocess_plan(l, g, Normalization(), "no-such-set", mem.data(), mem.size(), &plan).message,
+               "unsupported: preprocess_plan: kernel set 'no-such-set' is not built in or this CPU cannot run it");
+  // Every YUV matrix plans (its coefficient table), and the default kernel set is the active one.
+  for (uint32_t m = 0; m < 4; ++m) {
+    ImageLayout y;
+    y.format = PixelFormat::kYUYV, y.width = 64, y.height = 32, y.stride[0] = 128, y.matrix = static_cast<YuvMatrix>(m);
+    ASSERT_TRUE(preprocess_plan(y, g, Normalization(), nullptr, mem.data(), mem.size(), &plan).ok()) << m;
+    EXPECT_EQ(plan.kernels, &kern::kernels());
+  }
+  std::vector<float> out(3 * 16 * 8);
+  EXPECT_STREQ(preprocess_image(PreprocessPlan(), ImageRef(), out.data()).message,
+               "invalid argument: preprocess_image: null output or unplanned");
+  EXPECT_STREQ(preprocess_image(plan, ImageRef(), nullptr).message,
+               "invalid argument: preprocess_image: null output or unplanned");
 }
 
 }  // namespace

@@ -257,6 +257,21 @@ TEST(ValidateRig, StructuralChecks) {
   r = good;
   std::memset(r.name, 'n', sizeof r.name);
   expect_bad(r, "rig name is not NUL-terminated");
+  // Each term of the last row, each focal length, and a quaternion whose squared norm
+  // overflows (finite components, 1e200² = inf).
+  for (int i : {6, 7}) {
+    r = good;
+    r.cams[4].K[i] = 0.5;
+    expect_bad(r, "camera 4 (CAM_BACK_LEFT): K must have last row [0, 0, 1]");
+  }
+  for (int i : {0, 4}) {
+    r = good;
+    r.cams[1].K[i] = -1.0;
+    expect_bad(r, "camera 1 (CAM_FRONT_RIGHT): K: fx and fy must be positive");
+  }
+  r = good;
+  r.cams[2].rotation[0] = 1e200;
+  expect_bad(r, "camera 2 (CAM_FRONT_LEFT): rotation quaternion is too large");
 }
 
 }  // namespace
