@@ -19,7 +19,8 @@ class GraphMemory {
  public:
   static constexpr int kMaxBuffers = 320;
 
-  void clear() { n_ = 0; }
+  // Also forgets an earlier overflow: a graph re-planned after a refused config must plan.
+  void clear() { n_ = 0, overflow_ = false; }
   // A planned f32 buffer; returns its id, or -1 when the table is full (plan() reports it).
   int add(const char* name, int ndim, const int64_t* shape);
   int add(const char* name, int64_t d0, int64_t d1 = 0, int64_t d2 = 0, int64_t d3 = 0);

@@ -389,6 +389,9 @@ TEST(Preprocess, EveryValidationGivesItsOwnMessage) {
   EXPECT_STREQ(plan_resize_crop(64, 32, 16385, 8, &b).message,
                "invalid argument: plan_resize_crop: sizes 64x32 -> 16385x8 out of range");
   EXPECT_STREQ(plan_resize_crop(64, 0, 16, 8, &b).message, "invalid argument: plan_resize_crop: sizes 64x0 -> 16x8 out of range");
+  // Sizes in range whose covering resize is not: 16384x1 covering 16x16 would be 262144 wide.
+  EXPECT_STREQ(plan_resize_crop(16384, 1, 16, 16, &b).message,
+               "invalid argument: resize/crop: sizes must be in 1..16384 (src 16384x1, resized 262144x16, out 16x16)");
 
   ImageLayout l;
   l.format = PixelFormat::kRGB24, l.width = 64, l.height = 32, l.stride[0] = 192;

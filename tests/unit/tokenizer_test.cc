@@ -189,6 +189,26 @@ TEST(Tokenizer, RigWithFiveCamerasIsRejected) {
   EXPECT_FALSE(tok->run().ok());
 }
 
+// The deepest config validate_config accepts (64 ViT blocks, 32 BEV layers) needs more graph
+// nodes than this build holds (kMaxNodes): plan() says so instead of writing past its node
+// table. The paper preset's depths then plan on the same object (an overflow of the refused
+// plan once stuck to it: GraphMemory::clear kept the flag).
+TEST(Tokenizer, AGraphLargerThanTheBuildIsRefused) {
+  ModelConfig c;
+  ASSERT_TRUE(preset_config("tiny", &c));
+  c.vit_depth = 64, c.enc_layers = 32;
+  c.vit_out_idx[0] = 20, c.vit_out_idx[1] = 41, c.vit_out_idx[2] = 63;
+  ASSERT_TRUE(validate_config(c).ok());
+  auto t = std::make_unique<Tokenizer>();
+  const Status st = t->plan(c, TokenizerOptions());
+  EXPECT_EQ(st.code, StatusCode::kUnsupported);
+  EXPECT_EQ(std::string(st.message).rfind("unsupported: graph too large for this build (", 0), 0u) << st.message;
+  c.vit_depth = 12, c.enc_layers = 6;  // the paper preset's depths
+  c.vit_out_idx[0] = 3, c.vit_out_idx[1] = 7, c.vit_out_idx[2] = 11;
+  const Status ok = t->plan(c, TokenizerOptions());
+  EXPECT_TRUE(ok.ok()) << ok.message;
+}
+
 TEST(Tokenizer, RunBeforeInitIsAnError) {
   auto tok = std::make_unique<Tokenizer>();
   Status st = tok->run();
