@@ -11,6 +11,8 @@ pkgs+=(libcli11-dev libpng-dev pkg-config universal-ctags)
 # JPEG: libjpeg-turbo's TurboJPEG API decodes nuScenes-layout camera images and encodes the
 # generated fixture (host/jpeg.h, docs/datasets.md).
 pkgs+=(libturbojpeg0-dev)
+# make coverage: gcovr reads gcc's gcov data into the per-file tables and the HTML report.
+pkgs+=(gcovr)
 # Camera tests (tests/camera, tests/vivid): OpenCV as the preprocessing reference, libcamera
 # for the libcamera source, and Debian's kernel under qemu with vivid (and vimc, built from
 # linux-source against linux-headers) plus what makes the VM image.
