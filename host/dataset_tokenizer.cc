@@ -22,13 +22,17 @@ Status DatasetTokenizer::open(const std::string& model_path, const DatasetTokeni
 }
 
 Status DatasetTokenizer::load(const NuScenesIndex& dataset, size_t index, Rig* rig) {
+  return load_into(dataset, index, staging_.data(), rig);
+}
+
+Status DatasetTokenizer::load_into(const NuScenesIndex& dataset, size_t index, float* input, Rig* rig) const {
   if (index >= dataset.samples.size()) return make_status(StatusCode::kInvalidArgument, "sample %zu of %zu", index, dataset.samples.size());
   const ModelConfig& c = model_.file.config;
   const NuScenesSample& s = dataset.samples[index];
   if (s.cams.size() != c.n_cams)
     return make_status(StatusCode::kBadRig, "sample %s: %zu cameras, the model takes %u", s.token.c_str(), s.cams.size(), c.n_cams);
   const char* kernels = opts_.kernels == "auto" ? nullptr : opts_.kernels.c_str();
-  return load_nuscenes_frames(dataset, s, c.img_w, c.img_h, kernels, staging_.data(), rig);
+  return load_nuscenes_frames(dataset, s, c.img_w, c.img_h, kernels, input, rig);
 }
 
 // The first rig plans and allocates; a different one re-initialises in the same arena.
@@ -48,9 +52,15 @@ Status DatasetTokenizer::use_rig(const Rig& rig) {
 Status DatasetTokenizer::tokenize(const NuScenesIndex& dataset, size_t index, SampleTokens* out) {
   Rig rig;
   DTRT_RETURN_IF_ERROR(load(dataset, index, &rig));
+  return run_loaded(dataset, index, staging_.data(), rig, out);
+}
+
+Status DatasetTokenizer::run_loaded(const NuScenesIndex& dataset, size_t index, const float* input, const Rig& rig,
+                                    SampleTokens* out) {
+  if (index >= dataset.samples.size()) return make_status(StatusCode::kInvalidArgument, "sample %zu of %zu", index, dataset.samples.size());
   DTRT_RETURN_IF_ERROR(use_rig(rig));
   const TensorView in = hp_.pipe->input();
-  std::memcpy(in.data, staging_.data(), staging_.size() * sizeof(float));
+  std::memcpy(in.data, input, staging_.size() * sizeof(float));
   DTRT_RETURN_IF_ERROR(hp_.pipe->run());
   const TensorView t = hp_.pipe->scene_tokens();
   out->tokens.assign(t.f32(), t.f32() + t.numel());

@@ -44,6 +44,13 @@ class DatasetTokenizer {
   // The frame set only (what --check runs): images into the model input, the rig.
   Status load(const NuScenesIndex& dataset, size_t index, Rig* rig);
 
+  // The two halves of tokenize, so that the next sample's JPEGs are decoded while this one
+  // is tokenised (host/token_dataset.cc). load_into touches only `input` and `rig` (safe on
+  // another thread while run_loaded runs); input holds input_floats() values.
+  size_t input_floats() const { return staging_.size(); }
+  Status load_into(const NuScenesIndex& dataset, size_t index, float* input, Rig* rig) const;
+  Status run_loaded(const NuScenesIndex& dataset, size_t index, const float* input, const Rig& rig, SampleTokens* out);
+
  private:
   Status use_rig(const Rig& rig);
 

@@ -69,4 +69,27 @@ struct TokenDatasetReport {
 Status tokenize_to_shards(const NuScenesIndex& dataset, DatasetTokenizer* tok, const TokenDatasetOptions& opts,
                           TokenDatasetReport* report);
 
+// The pieces tokenize_to_shards is made of, for a runner that makes shards in several
+// processes (python/drivetok/batch.py): the manifest has one writer, which opens the run and
+// records each shard a worker reports; workers only make shard files. The files are the same
+// bytes whichever process makes them, and the manifest lists shards by index, so the finished
+// directory equals a single-process run's.
+//
+// Creates opts.out_dir, refuses a manifest of another run, keeps the listed shards whose
+// files still check out, removes temporaries a killed run left and writes the manifest.
+// model_sha256 (hex) and precision ("fp32", …) name the model.
+Status open_token_dataset(const NuScenesIndex& dataset, const std::string& model_sha256, const std::string& precision,
+                          const TokenDatasetOptions& opts, TokenManifest* manifest);
+// Tokenises shard k (JPEG decoding of the next sample overlaps the tokenizer, one sample
+// ahead) and writes its file whole (not the manifest); *record is what to list.
+// *interrupted: opts.stop was set, nothing written.
+Status make_token_shard(const NuScenesIndex& dataset, DatasetTokenizer* tok, const TokenDatasetOptions& opts, uint32_t k,
+                        ShardRecord* record, bool* interrupted);
+// Lists `record` in the manifest (once per index, in index order) and rewrites it whole.
+Status record_token_shard(const std::string& out_dir, const ShardRecord& record, TokenManifest* manifest);
+const ShardRecord* find_token_shard(const TokenManifest& m, uint32_t k);  // null: not finished
+// Removes the hidden temporaries of killed writers (".shard_….tmp.…"); call it only while no
+// process writes into dir.
+void remove_stale_temporaries(const std::string& dir);
+
 }  // namespace dtrt

@@ -11,6 +11,9 @@ pkgs+=(libcli11-dev libpng-dev pkg-config universal-ctags)
 # JPEG: libjpeg-turbo's TurboJPEG API decodes nuScenes-layout camera images and encodes the
 # generated fixture (host/jpeg.h, docs/datasets.md).
 pkgs+=(libturbojpeg0-dev)
+# The Python package (python/drivetok, `make python`): a pybind11 extension built against
+# Debian's python3 (its headers from python3-dev), and the Dask scale-out (drivetok.batch).
+pkgs+=(pybind11-dev python3-pybind11 python3-dev python3-dask python3-distributed)
 # Camera tests (tests/camera, tests/vivid): OpenCV as the preprocessing reference, libcamera
 # for the libcamera source, and Debian's kernel under qemu with vivid (and vimc, built from
 # linux-source against linux-headers) plus what makes the VM image.
