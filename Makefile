@@ -11,7 +11,8 @@
 # for the user tools (quant/, firmware/, tools/), build/test/dt-foo for test-only programs
 # (tests/*/); the unit tests are build/test/dt-unit-tests.
 #   make install PREFIX=/usr/local   the library, headers, pkg-config and CMake files, the user
-#                                    tools and the rigs (docs/embedding.md)
+#                                    tools, the rigs and the Python package (docs/embedding.md)
+#   make python     the Python package's extension into build/python (docs/datasets.md)
 # Per-ISA kernels live in runtime/kernels/x86/ (built on x86 hosts) and runtime/kernels/arm/
 # (built for aarch64): files *_avx2.cc, *_avx512.cc, *_dotprod.cc, *_i8mm.cc, *_bf16.cc get
 # that ISA's flags, everything else the baseline (x86-64, armv8-a); one binary picks its
@@ -248,6 +249,7 @@ deps:
 
 test: deps
 	@$(MAKE) --no-print-directory all
+	@$(if $(SAN),true,$(MAKE) --no-print-directory python)
 	@SAN=$(SAN) tests/run_all.sh $(BUILD)
 
 # The full-size ecu and paper presets against the PyTorch reference, tokenize mode, and the
@@ -360,6 +362,45 @@ $(BUILD)/bin/drivetok-embedded: $(EMBED_OBJS) $(LIB_RT)
 	@mkdir -p $(dir $@)
 	$(CXX) $(CXXFLAGS) $^ -o $@ $(LDFLAGS) -lpthread
 
+# --- The Python package (python/drivetok, docs/datasets.md "Python") ----------------------
+# `make python`: the pybind11 extension drivetok._native into build/python/drivetok/, built
+# against Debian's python3 (PYTHON; its headers and EXT_SUFFIX), so that
+#   PYTHONPATH=build/python:python /usr/bin/python3 -c 'import drivetok'
+# works from the checkout (the package's __init__ joins the two drivetok/ folders). A shared
+# module cannot link the non-PIC host objects, so host/ is compiled a second time with -fPIC
+# into $(BUILD)/pic (libdthost_pic.a); the runtime's objects are PIC already (libdtrt.so).
+PYTHON       ?= /usr/bin/python3
+PY_INCLUDES   = $(shell $(PYTHON) -m pybind11 --includes 2>/dev/null)
+PY_EXT_SUFFIX = $(shell $(PYTHON) -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))' 2>/dev/null)
+PY_SRCS      := $(wildcard python/drivetok/*.cc)
+PY_EXT       := $(BUILD)/python/drivetok/_native$(PY_EXT_SUFFIX)
+LIB_HOST_PIC := $(BUILD)/lib/libdthost_pic.a
+.PHONY: python install-python
+python: $(PY_EXT)
+
+$(BUILD)/pic/obj/host/%.o: host/%.cc
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) -fPIC -c $< -o $@
+$(BUILD)/pic/obj/host/version.o: $(BUILD)/gen/dt_version.h
+$(BUILD)/pic/obj/host/version.o: CXXFLAGS += -I$(BUILD)/gen
+$(BUILD)/pic/obj/host/png.o: CXXFLAGS += $(if $(PNG_LIBS),-DDT_HAVE_LIBPNG)
+$(BUILD)/pic/obj/host/jpeg.o: CXXFLAGS += $(if $(TURBOJPEG_LIBS),-DDT_HAVE_TURBOJPEG)
+$(LIB_HOST_PIC): $(patsubst %.cc,$(BUILD)/pic/obj/%.o,$(HOST_SRCS))
+	@mkdir -p $(dir $@)
+	rm -f $@ && $(AR) rcs $@ $^
+
+# pybind11's headers are -isystem (not ours to keep warning-clean); symbols hidden as
+# pybind11 asks, so that two extension modules never share a type by accident.
+$(BUILD)/pic/obj/python/%.o: python/%.cc
+	@test -n "$(PY_INCLUDES)" || { echo "make python: $(PYTHON) -m pybind11 failed: install pybind11-dev python3-pybind11 python3-dev (tools/install-deps.sh)"; exit 1; }
+	@mkdir -p $(dir $@)
+	$(CXX) $(CXXFLAGS) $(patsubst -I%,-isystem %,$(PY_INCLUDES)) -fPIC -fvisibility=hidden -c $< -o $@
+
+$(PY_EXT): $(patsubst %.cc,$(BUILD)/pic/obj/%.o,$(PY_SRCS)) $(LIB_HOST_PIC) $(LIB_RT)
+	@mkdir -p $(dir $@)
+	$(CXX) -shared -Wl,-z,defs $(filter %.o,$^) $(LIB_HOST_PIC) $(LIB_RT) -o $@ $(LDFLAGS) $(LDLIBS) \
+	  $(shell $(PYTHON) -c 'import sysconfig; v = sysconfig.get_config_var; print("-L" + v("LIBDIR"), "-lpython" + v("LDVERSION"))')
+
 # --- Install (docs/embedding.md) ---------------------------------------------------------
 # make install PREFIX=DIR [DESTDIR=STAGE] [CROSS=aarch64-linux-gnu-]:
 #   include/dtrt/dtrt.h                 the C API
@@ -393,7 +434,19 @@ install: $(LIB_RT) $(LIB_RT_SO) $(PROGRAMS)
 	    > $(INSTALL_ROOT)/lib/cmake/dtrt/$$f.cmake || exit 1; done
 	install -m 755 $(PROGRAMS) $(INSTALL_ROOT)/bin/
 	install -m 644 firmware/rigs/*.json $(INSTALL_ROOT)/share/drivetok/rigs/
+ifeq ($(CROSS),)
+	@$(MAKE) --no-print-directory install-python
+endif
 	@echo "install: dtrt $(DTRT_VERSION) ($(TARGET_ARCH)) in $(INSTALL_ROOT)"
+
+# The Python package (host builds only): PREFIX/lib/python3/dist-packages/drivetok, Debian's
+# place for modules of its python3 (PYTHONPATH=PREFIX/lib/python3/dist-packages for a PREFIX
+# other than /usr).
+PY_INSTALL_DIR := $(INSTALL_ROOT)/lib/python3/dist-packages/drivetok
+install-python: $(PY_EXT)
+	install -d $(PY_INSTALL_DIR)
+	install -m 644 python/drivetok/*.py $(PY_INSTALL_DIR)/
+	install -m 755 $(PY_EXT) $(PY_INSTALL_DIR)/
 
 # text/data/bss of the runtime library and the firmware programs.
 size-report: $(LIB_RT) $(BUILD)/bin/drivetok
@@ -441,4 +494,4 @@ $(BUILD)/test/fuzz-%: tests/fuzz/%_fuzz.cc $(LIBS)
 clean:
 	rm -rf $(BUILD)
 
--include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)
+-include $(shell find $(BUILD)/obj $(BUILD)/pic/obj -name '*.d' 2>/dev/null)

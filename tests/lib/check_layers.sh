@@ -5,6 +5,7 @@
 #   quant/    includes runtime/, host/, quant/
 #   firmware/ includes runtime/, host/, firmware/
 #   tools/    includes runtime/, host/, quant/, tools/ (dt-accuracy quantises on the fly)
+#   python/   includes runtime/, host/, python/      (the bindings of python/drivetok)
 # tests/ and examples/ may include anything. An include of a top-level folder that a file's
 # layer may not see is an upward (or sideways) include and fails the check.
 #   tests/lib/check_layers.sh [ROOT]     check a tree (default: the checkout)
@@ -18,12 +19,13 @@ allowed() {  # allowed LAYER: the folders that LAYER may include
     quant) echo "runtime host quant" ;;
     firmware) echo "runtime host firmware" ;;
     tools) echo "runtime host quant tools" ;;
+    python) echo "runtime host python" ;;
   esac
 }
 
 check_tree() {  # check_tree ROOT: prints each bad include, returns 1 if any
   local root=$1 bad=0 layer file line target
-  for layer in runtime host quant firmware tools; do
+  for layer in runtime host quant firmware tools python; do
     [ -d "$root/$layer" ] || continue
     local ok; ok=" $(allowed $layer) "
     while IFS= read -r hit; do
@@ -58,7 +60,7 @@ fi
 
 root=${1:-$(cd "$(dirname "$0")/../.." && pwd)}
 if check_tree "$root"; then
-  echo "layers: no upward include in runtime/ host/ quant/ firmware/ tools/"
+  echo "layers: no upward include in runtime/ host/ quant/ firmware/ tools/ python/"
 else
   exit 1
 fi
