@@ -3,6 +3,7 @@
   python3 -m drivetok.batch --dataset ROOT --model M.dtm --out OUT
                             [--scheduler none | local:N | tcp://HOST:PORT] [--shard-size N]
                             [--dtype f32|bf16|int8] [--threads T] [--rig R] [--table-dir v1.0-NAME]
+                            [--kernels K] [--connect-timeout S]
 
 Each task is one shard (host/token_dataset.h make_token_shard, the C++ writer: the same bytes
 as dt-tokenize-dataset --shard-size); each worker process keeps one tokenizer with T threads
@@ -82,7 +83,7 @@ def run_inprocess(job, td, progress=None):
             progress(rec)
 
 
-def start_cluster(spec):
+def start_cluster(spec, connect_timeout):
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError as e:
@@ -96,18 +97,20 @@ def start_cluster(spec):
         client = Client(cluster)
         say(f"local cluster: {n} worker processes, pids {' '.join(str(p) for p in sorted(client.run(os.getpid).values()))}")
         return client, cluster
-    client = Client(spec, timeout="20s")
+    client = Client(spec, timeout=f"{connect_timeout}s")
     say(f"scheduler {spec}: {len(client.scheduler_info()['workers'])} workers")
     return client, None
 
 
-def run_dask(job, td, spec, progress):
+def run_dask(job, td, spec, progress, connect_timeout=20):
     """Every pending shard as one task; each result recorded (here: the one manifest writer)
     as it arrives. A task whose worker died is run again by Dask on another worker."""
     pending = td.pending()
+    if not pending:
+        return  # a finished run: no cluster to start
     client = cluster = None
     try:
-        client, cluster = start_cluster(spec)
+        client, cluster = start_cluster(spec, connect_timeout)
         progress.t0 = time.monotonic()  # the rate is the cluster's work, not its start-up
         from dask.distributed import as_completed
         futures = [client.submit(make_shard, job, k, pure=False, key=f"drivetok-shard-{k}-{os.getpid()}-{time.time_ns()}")
@@ -137,6 +140,7 @@ def parse_args(argv):
     p.add_argument("--rig", default=None, help="camera order: the model rig's names (default nuscenes6.json)")
     p.add_argument("--table-dir", default="", metavar="NAME", help="table directory under ROOT (default: the one v1.0-*)")
     p.add_argument("--kernels", default="auto", help="kernel set (auto, scalar, avx2, avx512, neon)")
+    p.add_argument("--connect-timeout", type=float, default=20, metavar="S", help="seconds to reach a tcp:// scheduler")
     a = p.parse_args(argv)
     if not 1 <= a.shard_size <= 1000000:
         p.error(f"--shard-size {a.shard_size}: want 1 ... 1000000")
@@ -160,19 +164,23 @@ def main(argv=None):
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     t0 = time.monotonic()
-    td, interrupted = None, False
+    td, interrupted, before, samples_before = None, False, 0, 0
+    progress = Progress(0, 0)
     try:
         td = open_run(job)  # fails early on a bad dataset, model or OUT, before a cluster starts
-        before = td.n_shards - len(td.pending())
+        before, samples_before = td.n_shards - len(td.pending()), td.n_samples_listed()
         progress = Progress(td.n_shards, before)
         if a.scheduler == "none":
             run_inprocess(job, td, progress.shard)
         else:
-            run_dask(job, td, a.scheduler, progress)
+            run_dask(job, td, a.scheduler, progress, a.connect_timeout)
     except Interrupted:
         interrupted = True
     except (_native.Error, ValueError, RuntimeError, OSError) as e:
         say(f"error: {e}")
+        return EXIT_ERROR
+    except Exception as e:  # noqa: BLE001  Dask's own (a task failing on every worker: KilledWorker, ...)
+        say(f"error: {type(e).__name__}: {e}")
         return EXIT_ERROR
     if td is None:
         say("interrupted before the run was opened")
@@ -182,9 +190,12 @@ def main(argv=None):
     bad = td.bad()
     for b in bad:
         print(f"{PROG}: skipped sample {b['token']}: {b['error']}", file=sys.stderr)
+    # From the manifest, not the progress lines: a signal may land between recording a
+    # shard and printing it.
+    written, samples = td.n_shards - len(td.pending()) - before, td.n_samples_listed() - samples_before
     work = time.monotonic() - progress.t0
-    say(f"{td.n_shards} shards: {progress.done - before} written ({progress.samples} samples), {before} finished "
-        f"before, {len(bad)} bad samples, {seconds:.2f} s in all, {progress.samples / work:.2f} samples/s "
+    say(f"{td.n_shards} shards: {written} written ({samples} samples), {before} finished "
+        f"before, {len(bad)} bad samples, {seconds:.2f} s in all, {samples / work:.2f} samples/s "
         f"tokenising ({work:.2f} s)"
         f"{', interrupted: run again to resume' if interrupted else ''} -> {a.out}/manifest.json")
     if interrupted:
