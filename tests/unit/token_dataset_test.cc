@@ -1,11 +1,16 @@
 // The token dataset's manifest (host/token_dataset.h) reads back what it writes and refuses
-// what is not one; the int8 token storage (host/token_shard.h) maps max|v| to ±127.
+// what is not one; the int8 token storage (host/token_shard.h) maps max|v| to ±127; a runner's
+// records (record_token_shard) land in index order, once each, whatever order they come in.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <cmath>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
+#include "host/regular_file.h"
 #include "host/token_dataset.h"
 #include "host/token_shard.h"
 
@@ -79,6 +84,31 @@ TEST(TokenShard, RefusesMixedOrEmptyInput) {
   b.tokens.assign(32 * 32 * 8, 0.5f);
   EXPECT_FALSE(encode_token_shard({a, b}, {"s", "s"}, DType::kF32, 0, &out).ok());
   EXPECT_FALSE(encode_token_shard({a}, {"s"}, DType::kI32, 0, &out).ok());
+}
+
+// Workers finish out of order (and a re-run task reports a shard twice): the manifest the
+// one writer keeps is in index order with each shard once, as a single-process run writes it.
+TEST(TokenManifest, RecordsInIndexOrderOnce) {
+  char dir[] = "/tmp/dt-record-XXXXXX";
+  ASSERT_NE(::mkdtemp(dir), nullptr);
+  TokenManifest m = example();
+  m.shards.clear();
+  m.n_shards = 3;
+  ShardRecord r;
+  r.file = "x", r.sha256 = std::string(64, 'd'), r.bytes = 1, r.samples = {"s"};
+  for (uint32_t k : {2u, 0u, 2u, 1u}) {
+    r.index = k;
+    ASSERT_TRUE(record_token_shard(dir, r, &m).ok());
+  }
+  ASSERT_EQ(m.shards.size(), 3u);
+  for (uint32_t k = 0; k < 3; ++k) EXPECT_EQ(m.shards[k].index, k);
+  EXPECT_NE(find_token_shard(m, 1), nullptr);
+  EXPECT_EQ(find_token_shard(m, 3), nullptr);
+  std::string text;
+  ASSERT_TRUE(read_regular_file(std::string(dir) + "/manifest.json", &text, 1u << 20, "manifest").ok());
+  EXPECT_EQ(text, manifest_to_json(m));
+  ::unlink((std::string(dir) + "/manifest.json").c_str());
+  ::rmdir(dir);
 }
 
 }  // namespace
