@@ -98,6 +98,7 @@ check "nuScenes layout: fixture, provenance, bad samples" "$py" tests/datasets/t
 check "token shards: dtypes, manifest, resume after kill" "$py" tests/datasets/test_token_shards.py "$build"
 plain_only "Python package: Tokenizer, read_tokens, read_dataset" "$py" tests/python/test_package.py "$build"
 plain_only "drivetok.batch on Dask: local:2, worker kill, resume" "$py" tests/python/test_batch.py "$build"
+plain_only "drivetok.batch on a tcp:// Dask scheduler" "$py" tests/python/test_batch_tcp.py "$build"
 check "task metrics: C++ equals numpy"  "$py" tests/metrics/test_task_metrics.py "$build"
 check "task metrics end to end: C++ equals PyTorch" "$py" tests/metrics/test_task_eval.py "$build"
 check "training: 10 steps lower the loss" "$py" tests/train/test_train_steps.py "$build"
