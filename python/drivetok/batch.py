@@ -133,7 +133,7 @@ def parse_args(argv):
     p.add_argument("--dataset", required=True, metavar="ROOT", help="nuScenes-layout dataset root")
     p.add_argument("--model", required=True, metavar="M.dtm", help="runtime model file")
     p.add_argument("--out", "-o", required=True, metavar="OUT", help="token dataset directory (resumed if present)")
-    p.add_argument("--scheduler", default="local:1", help="none, local:N (N worker processes here) or tcp://HOST:PORT")
+    p.add_argument("--scheduler", default="local:1", help="none (in this process), local:N (N worker processes here; default local:1) or tcp://HOST:PORT")
     p.add_argument("--shard-size", type=int, default=64, metavar="N", help="samples per shard (1 ... 1000000)")
     p.add_argument("--dtype", choices=["f32", "bf16", "int8"], default="f32", help="tokens in the shards")
     p.add_argument("--threads", type=int, default=1, metavar="T", help="tokenizer threads per worker (1 ... 256)")
