@@ -68,7 +68,9 @@ TEST(TokenShard, Int8ScaleIsAbsmaxOver127) {
   EXPECT_EQ(q[1], 50);
   for (size_t i = 0; i < v.size(); ++i) EXPECT_LE(std::fabs(q[i] * scale - v[i]), scale / 2 + 1e-7f);
   const std::vector<float> zeros(5, 0.0f);
+  q.assign(zeros.size(), 1);
   quantize_tokens_s8(zeros.data(), zeros.size(), q.data(), &scale);
+  EXPECT_EQ(q, std::vector<int8_t>(zeros.size(), 0));
   EXPECT_EQ(scale, 1.0f);
 }
 
