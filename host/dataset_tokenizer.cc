@@ -17,7 +17,7 @@ Status DatasetTokenizer::open(const std::string& model_path, const DatasetTokeni
   popts_.parallel = pool_->parallel();
   const ModelConfig& c = model_.file.config;
   staging_.assign(static_cast<size_t>(c.n_cams) * 3 * c.img_h * c.img_w, 0.0f);
-  have_rig_ = false;
+  pipe_.forget();
   return Status::Ok();
 }
 
@@ -35,20 +35,6 @@ Status DatasetTokenizer::load_into(const NuScenesIndex& dataset, size_t index, f
   return load_nuscenes_frames(dataset, s, c.img_w, c.img_h, kernels, input, rig);
 }
 
-// The first rig plans and allocates; a different one re-initialises in the same arena.
-Status DatasetTokenizer::use_rig(const Rig& rig) {
-  uint8_t h[32];
-  rig_sha256(rig, h);
-  if (have_rig_ && std::memcmp(h, rig_hash_, 32) == 0) return Status::Ok();
-  have_rig_ = false;
-  if (!hp_.arena.empty()) DTRT_RETURN_IF_ERROR(hp_.pipe->init(model_.file, rig, hp_.arena.data(), hp_.arena.size(), popts_));
-  else DTRT_RETURN_IF_ERROR(make_pipeline(model_.file, rig, popts_, &hp_));
-  std::memcpy(rig_hash_, h, 32);
-  have_rig_ = true;
-  ++inits_;
-  return Status::Ok();
-}
-
 Status DatasetTokenizer::tokenize(const NuScenesIndex& dataset, size_t index, SampleTokens* out) {
   Rig rig;
   DTRT_RETURN_IF_ERROR(load(dataset, index, &rig));
@@ -58,11 +44,11 @@ Status DatasetTokenizer::tokenize(const NuScenesIndex& dataset, size_t index, Sa
 Status DatasetTokenizer::run_loaded(const NuScenesIndex& dataset, size_t index, const float* input, const Rig& rig,
                                     SampleTokens* out) {
   if (index >= dataset.samples.size()) return make_status(StatusCode::kInvalidArgument, "sample %zu of %zu", index, dataset.samples.size());
-  DTRT_RETURN_IF_ERROR(use_rig(rig));
-  const TensorView in = hp_.pipe->input();
+  DTRT_RETURN_IF_ERROR(pipe_.use(model_.file, rig, popts_));
+  const TensorView in = pipe_.pipe()->input();
   std::memcpy(in.data, input, staging_.size() * sizeof(float));
-  DTRT_RETURN_IF_ERROR(hp_.pipe->run());
-  const TensorView t = hp_.pipe->scene_tokens();
+  DTRT_RETURN_IF_ERROR(pipe_.pipe()->run());
+  const TensorView t = pipe_.pipe()->scene_tokens();
   out->tokens.assign(t.f32(), t.f32() + t.numel());
   bool finite = true;
   for (float v : out->tokens) finite = finite && std::isfinite(v);
@@ -86,7 +72,7 @@ Status DatasetTokenizer::run_loaded(const NuScenesIndex& dataset, size_t index, 
   }
   h.capture_timestamp_ns = oldest;
   std::memcpy(p.model_sha256, model_hash_, 32);
-  std::memcpy(p.rig_sha256, rig_hash_, 32);
+  std::memcpy(p.rig_sha256, pipe_.rig_sha256(), 32);
   DTRT_RETURN_IF_ERROR(validate_token_provenance(p, h.camera_valid));
   mark_token_provenance(&h);
   out->header = h, out->provenance = p, out->rig = rig;

@@ -13,6 +13,7 @@
 
 #include "host/host_runtime.h"
 #include "host/nuscenes_dataset.h"
+#include "host/rig_pipeline.h"
 #include "host/thread_pool.h"
 #include "host/token_header.h"
 
@@ -36,7 +37,7 @@ class DatasetTokenizer {
   const ModelConfig& config() const { return model_.file.config; }
   const uint8_t* model_sha256() const { return model_hash_; }
   ModelPrecision precision() const { return precision_; }
-  int rig_changes() const { return inits_; }  // Pipeline inits so far
+  int rig_changes() const { return pipe_.inits(); }  // Pipeline inits so far
 
   // Loads sample `index` of the dataset order (images, rig) and tokenises it. Errors name
   // the file (an image missing or not a JPEG); the tokenizer is left usable for the next.
@@ -52,18 +53,14 @@ class DatasetTokenizer {
   Status run_loaded(const NuScenesIndex& dataset, size_t index, const float* input, const Rig& rig, SampleTokens* out);
 
  private:
-  Status use_rig(const Rig& rig);
-
   HostModel model_;
   DatasetTokenizerOptions opts_;
   std::unique_ptr<ThreadPool> pool_;
   PipelineOptions popts_;
-  HostPipeline hp_;
+  RigPipeline pipe_;
   std::vector<float> staging_;  // [n_cams][3][H][W]: the images before the Pipeline is (re)initialised
-  uint8_t model_hash_[32] = {}, rig_hash_[32] = {};
+  uint8_t model_hash_[32] = {};
   ModelPrecision precision_ = ModelPrecision::kF32;
-  bool have_rig_ = false;
-  int inits_ = 0;
 };
 
 }  // namespace dtrt

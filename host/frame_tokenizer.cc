@@ -23,34 +23,22 @@ Status FrameTokenizer::open(const std::string& model_path, const Rig& rig, int t
   popts_.parallel = pool_->parallel();
   const ModelConfig& c = model_.file.config;
   staging_.assign(static_cast<size_t>(c.n_cams) * 3 * c.img_h * c.img_w, 0.0f);
-  have_rig_ = false;
-  return Status::Ok();
-}
-
-Status FrameTokenizer::use_rig(const Rig& rig) {
-  uint8_t h[32];
-  dtrt::rig_sha256(rig, h);
-  if (have_rig_ && std::memcmp(h, rig_hash_, 32) == 0) return Status::Ok();
-  have_rig_ = false;
-  if (!hp_.arena.empty()) DTRT_RETURN_IF_ERROR(hp_.pipe->init(model_.file, rig, hp_.arena.data(), hp_.arena.size(), popts_));
-  else DTRT_RETURN_IF_ERROR(make_pipeline(model_.file, rig, popts_, &hp_));
-  std::memcpy(rig_hash_, h, 32);
-  have_rig_ = true;
+  pipe_.forget();
   return Status::Ok();
 }
 
 Status FrameTokenizer::run_pipeline(const float* input, float* tokens) {
-  const TensorView in = hp_.pipe->input();
+  const TensorView in = pipe_.pipe()->input();
   std::memcpy(in.data, input, staging_.size() * sizeof(float));
-  DTRT_RETURN_IF_ERROR(hp_.pipe->run());
-  const TensorView t = hp_.pipe->scene_tokens();
+  DTRT_RETURN_IF_ERROR(pipe_.pipe()->run());
+  const TensorView t = pipe_.pipe()->scene_tokens();
   std::memcpy(tokens, t.f32(), token_floats() * sizeof(float));
   return Status::Ok();
 }
 
 Status FrameTokenizer::run(const float* input, float* tokens) {
   if (!model_.file.bytes || !input || !tokens) return make_status(StatusCode::kInvalidArgument, "tokenizer not open");
-  DTRT_RETURN_IF_ERROR(use_rig(rig_));  // the runtime scales K from the rig's image size to the input
+  DTRT_RETURN_IF_ERROR(pipe_.use(model_.file, rig_, popts_));  // the runtime scales K from the rig's image size to the input
   return run_pipeline(input, tokens);
 }
 
@@ -84,7 +72,7 @@ Status FrameTokenizer::run_rgb(const RgbFrame* frames, size_t n, float* tokens) 
     cam.width = c.img_w, cam.height = c.img_h;
   }
   DTRT_RETURN_IF_ERROR(validate_rig(model_rig));
-  DTRT_RETURN_IF_ERROR(use_rig(model_rig));
+  DTRT_RETURN_IF_ERROR(pipe_.use(model_.file, model_rig, popts_));
   return run_pipeline(staging_.data(), tokens);
 }
 

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "host/host_runtime.h"
+#include "host/rig_pipeline.h"
 #include "host/thread_pool.h"
 #include "host/token_header.h"
 
@@ -31,14 +32,13 @@ class FrameTokenizer {
   const ModelConfig& config() const { return model_.file.config; }
   const uint8_t* model_sha256() const { return model_hash_; }
   ModelPrecision precision() const { return precision_; }
-  const uint8_t* rig_sha256() const { return rig_hash_; }  // of the rig the last run used
+  const uint8_t* rig_sha256() const { return pipe_.rig_sha256(); }  // of the rig the last run used
   size_t token_floats() const { return size_t{32} * 32 * model_.file.config.c_tok; }
 
   Status run(const float* input, float* tokens);                                   // the model's layout
   Status run_rgb(const RgbFrame* frames, size_t n_frames, float* tokens);  // one per rig camera
 
  private:
-  Status use_rig(const Rig& rig);
   Status run_pipeline(const float* input, float* tokens);
 
   HostModel model_;
@@ -46,11 +46,10 @@ class FrameTokenizer {
   std::string kernels_;
   std::unique_ptr<ThreadPool> pool_;
   PipelineOptions popts_;
-  HostPipeline hp_;
+  RigPipeline pipe_;
   std::vector<float> staging_;  // the preprocessed RGB frames before the Pipeline is (re)initialised
-  uint8_t model_hash_[32] = {}, rig_hash_[32] = {};
+  uint8_t model_hash_[32] = {};
   ModelPrecision precision_ = ModelPrecision::kF32;
-  bool have_rig_ = false;
 };
 
 }  // namespace dtrt
