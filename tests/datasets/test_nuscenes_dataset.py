@@ -23,6 +23,7 @@ import glob, hashlib, json, os, re, shutil, struct, subprocess, sys, tempfile
 BUILD = sys.argv[1] if len(sys.argv) > 1 else "build"
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lib"))
 from checks import check, finish  # noqa: E402
+from nuscenes_tables import key_frames, table  # noqa: E402
 
 RIG = json.load(open("firmware/rigs/nuscenes6.json"))
 NAMES = [c["name"] for c in RIG["cameras"]]
@@ -36,9 +37,6 @@ def run(*args, timeout=300):
 def tool(name):
     return os.path.join(BUILD, "bin", name)
 
-
-def table(root, name):
-    return json.load(open(os.path.join(root, "v1.0-synth", name + ".json")))
 
 
 def save_table(root, name, rows):
@@ -60,16 +58,6 @@ def read_dtt(path):
                       struct.unpack_from("<Q", p, 176 + 40 * c)[0]) for c in range(d["n_cams"])]
     return d
 
-
-def key_frames(root):
-    """sample token -> {channel: sample_data record}, from the tables as the devkit reads them."""
-    sensors = {s["token"]: s["channel"] for s in table(root, "sensor")}
-    calib = {c["token"]: sensors[c["sensor_token"]] for c in table(root, "calibrated_sensor")}
-    out = {}
-    for sd in table(root, "sample_data"):
-        if sd["is_key_frame"]:
-            out.setdefault(sd["sample_token"], {})[calib[sd["calibrated_sensor_token"]]] = sd
-    return out
 
 
 def tokenize(root, model, out, *extra):

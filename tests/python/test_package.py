@@ -23,6 +23,7 @@ BUILD = os.path.abspath(sys.argv[1] if len(sys.argv) > 1 else "build")
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, os.path.join(REPO, "tests", "lib"))
 from checks import check, finish  # noqa: E402
+from nuscenes_tables import key_frames, table  # noqa: E402
 
 sys.path[:0] = [os.path.join(BUILD, "python"), os.path.join(REPO, "python")]
 NAMES = ["CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_FRONT_LEFT", "CAM_BACK", "CAM_BACK_LEFT", "CAM_BACK_RIGHT"]
@@ -38,18 +39,6 @@ def tool(name):
     return os.path.join(BUILD, "bin", name)
 
 
-def table(root, name):
-    return json.load(open(os.path.join(root, "v1.0-synth", name + ".json")))
-
-
-def key_frames(root):
-    sensors = {s["token"]: s["channel"] for s in table(root, "sensor")}
-    calib = {c["token"]: sensors[c["sensor_token"]] for c in table(root, "calibrated_sensor")}
-    out = {}
-    for sd in table(root, "sample_data"):
-        if sd["is_key_frame"]:
-            out.setdefault(sd["sample_token"], {})[calib[sd["calibrated_sensor_token"]]] = sd
-    return out
 
 
 def read_safetensors(path):
