@@ -18,6 +18,14 @@
 # that ISA's flags, everything else the baseline (x86-64, armv8-a); one binary picks its
 # kernel set at run time (cpuid, getauxval; runtime/kernels/dispatch.h).
 
+# Every build uses all cores unless the caller chose a job count (make -jN, -j1 for a serial
+# build): only the top-level make adds it, sub-makes share its job server.
+ifeq ($(MAKELEVEL),0)
+ifeq ($(filter -j%,$(MAKEFLAGS)),)
+MAKEFLAGS += -j$(shell nproc 2>/dev/null || echo 1)
+endif
+endif
+
 CROSS    ?=
 SAN      ?=
 ifneq ($(CROSS),)
@@ -470,7 +478,8 @@ soak: deps
 # libFuzzer targets (tests/fuzz/*_fuzz.cc), built with clang, ASan and UBSan into build/fuzz.
 # FUZZ_SECONDS is the total budget, split evenly across the targets (tests/fuzz/run.sh).
 # fuzz-long: every target until FUZZ_LONG_RUNS executions or FUZZ_LONG_SECONDS, whichever
-# comes first; the figures per target go to build/fuzz/summary.json.
+# comes first; the figures per target go to build/fuzz/summary.json. FUZZ_TARGETS="a b" runs
+# only those targets (tests/fuzz/run.sh).
 FUZZ_SECONDS ?= 240
 FUZZ_RUNS ?=
 FUZZ_LONG_RUNS ?= 10000000

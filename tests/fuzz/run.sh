@@ -10,6 +10,8 @@
 #   FUZZ_RUNS=N             each target also stops after N executions
 #   FUZZ_PER_TARGET=1       SECONDS is per target instead (make fuzz-long: FUZZ_LONG_SECONDS)
 #   FUZZ_JOBS=J             targets run at the same time (default: nproc)
+#   FUZZ_TARGETS="a b"      only these targets (names as in tests/fuzz/NAME_fuzz.cc); the
+#                           summary then holds only their rows
 #   FUZZ_SUMMARY=FILE       where the per-target figures go as JSON (default FUZZ_BUILD_DIR/summary.json):
 #                           executions, seconds, cov and ft (libFuzzer's final coverage and
 #                           feature counts), crashes (artifacts written), exit status
@@ -17,7 +19,12 @@ set -u
 fb=${1:-build/fuzz}; secs=${2:-240}; hb=${3:-build}
 corpus="$fb/corpus"; summary=${FUZZ_SUMMARY:-$fb/summary.json}
 targets=()
-for t in tests/fuzz/*_fuzz.cc; do t=$(basename "$t" _fuzz.cc); targets+=("$t"); mkdir -p "$corpus/$t"; done
+for t in tests/fuzz/*_fuzz.cc; do
+  t=$(basename "$t" _fuzz.cc)
+  [ -n "${FUZZ_TARGETS:-}" ] && [[ " $FUZZ_TARGETS " != *" $t "* ]] && continue
+  targets+=("$t"); mkdir -p "$corpus/$t"
+done
+[ ${#targets[@]} -gt 0 ] || { echo "fuzz: no target matches FUZZ_TARGETS='${FUZZ_TARGETS:-}'"; exit 1; }
 mkdir -p "$fb/artifacts"
 "$hb/test/dt-fuzz-seeds" "$corpus" || { echo "fuzz: cannot make seeds"; exit 1; }
 cp firmware/rigs/*.json "$corpus/rig/"
