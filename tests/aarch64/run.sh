@@ -11,7 +11,7 @@
 # activations of the bf16 Linears to bf16 — the int8 model keeps a few bf16 Linears — and
 # whose difference must stay below half the quantisation noise, as on x86). The unit suite (but its host-only suites) runs under max
 # (every arm set is tested there against the references, forced by name); the kernel-set
-# tests under the four other models (the golden, heap and bit-identity checks cover their
+# tests under cortex-a53 and cortex-a76, one per set those models choose (the golden, heap and bit-identity checks cover their
 # sets on the whole model). Checks run AARCH64_JOBS (default 2) at a time,
 # one per core. Full mode (decoder and heads) against the host reference under cortex-a53 and
 # max, and its heap calls under max. Then the static ECU image under cortex-a53, and the examples cross-built
@@ -80,7 +80,10 @@ every_set_on_max() {  # each arm set forced by name on max, every precision
 # synthetic world and its ground truth (host data generation, never on an ECU).
 host_only='VisibilityBorder.DroppedCamera*:QuantOutliers.*:SyntheticTruth.*:SyntheticScene.*'
 add "max: unit tests (all but host-only)" q max "$abuild/test/dt-unit-tests" --gtest_filter="-$host_only"
-for cpu in cortex-a53 cortex-a72 cortex-a76 neoverse-n1; do
+# The kernel-set tests once per set the other models choose: cortex-a53 for arm-neon (a72
+# picks the same set), cortex-a76 for arm-dotprod (as neoverse-n1). Every model still runs the
+# set check, the golden, the heap counter and the bit-identity comparison below.
+for cpu in cortex-a53 cortex-a76; do
   add "$cpu: kernel-set unit tests" q "$cpu" "$abuild/test/dt-unit-tests" --gtest_filter="$kernel_tests"
 done
 add "max: every arm set by name" every_set_on_max
