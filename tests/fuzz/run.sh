@@ -27,7 +27,7 @@ done
 [ ${#targets[@]} -gt 0 ] || { echo "fuzz: no target matches FUZZ_TARGETS='${FUZZ_TARGETS:-}'"; exit 1; }
 mkdir -p "$fb/artifacts"
 "$hb/test/dt-fuzz-seeds" "$corpus" || { echo "fuzz: cannot make seeds"; exit 1; }
-cp firmware/rigs/*.json "$corpus/rig/"
+[ -d "$corpus/rig" ] && cp firmware/rigs/*.json "$corpus/rig/"  # the rig target's seeds, when it runs
 n=${#targets[@]}
 jobs=${FUZZ_JOBS:-$(nproc)}; [ "$jobs" -ge 1 ] 2>/dev/null || jobs=1; [ "$jobs" -gt "$n" ] && jobs=$n
 if [ "${FUZZ_PER_TARGET:-}" = 1 ]; then per=$secs; else per=$((secs * jobs / n)); [ $per -lt 1 ] && per=1; fi
