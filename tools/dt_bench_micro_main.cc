@@ -44,7 +44,12 @@ void linear_f32(benchmark::State& st, const kern::KernelSet* ks) {
   for (auto _ : st) ks->linear_f32(x.data(), kM, kK, kK, w.data(), kK, b.data(), kN, y.data(), kN, kern::Act::kNone, pack.p);
   st.SetItemsProcessed(st.iterations() * kM * kK * kN);
 }
-void linear_bf16(benchmark::State& st, const kern::KernelSet* ks) {
+// tile: "" runs the set's bf16 Linear as chosen; "vdpbf16ps" / "widen" forces x86-avx512's tile.
+void linear_bf16(benchmark::State& st, const kern::KernelSet* ks, const char* tile) {
+  if (*tile && !kern::select_bf16_linear_tile(tile)) {
+    st.SkipWithError("this CPU has no x86-avx512 bf16 tile choice");
+    return;
+  }
   auto x = rnd(kM * kK, 1), wf = rnd(kN * kK, 2), b = rnd(kN, 3);
   std::vector<uint16_t> w(wf.size());
   for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
@@ -52,6 +57,7 @@ void linear_bf16(benchmark::State& st, const kern::KernelSet* ks) {
   Buf pack(kern::linear_pack_bytes(kK));
   for (auto _ : st) ks->linear_bf16(x.data(), kM, kK, kK, w.data(), b.data(), kN, y.data(), kN, kern::Act::kNone, pack.p);
   st.SetItemsProcessed(st.iterations() * kM * kK * kN);
+  if (*tile) kern::select_bf16_linear_tile("auto");
 }
 void linear_s8(benchmark::State& st, const kern::KernelSet* ks) {
   auto x = rnd(kM * kK, 1), wf = rnd(kN * kK, 2), b = rnd(kN, 3);
@@ -118,7 +124,10 @@ void register_all() {
     const std::string p = ks->name;
     const bool slow = ks == kern::scalar_kernels();
     auto* b1 = benchmark::RegisterBenchmark((p + "/linear_f32/256x384x1536").c_str(), linear_f32, ks);
-    auto* b2 = benchmark::RegisterBenchmark((p + "/linear_bf16/256x384x1536").c_str(), linear_bf16, ks);
+    auto* b2 = benchmark::RegisterBenchmark((p + "/linear_bf16/256x384x1536").c_str(), linear_bf16, ks, "");
+    if (ks == kern::avx512_kernels())  // both bf16 tiles, whichever the measured rate chose
+      for (const char* tile : {"vdpbf16ps", "widen"})
+        benchmark::RegisterBenchmark((p + "/linear_bf16_" + tile + "/256x384x1536").c_str(), linear_bf16, ks, tile);
     auto* b3 = benchmark::RegisterBenchmark((p + "/linear_s8/256x384x1536").c_str(), linear_s8, ks);
     auto* b4 = benchmark::RegisterBenchmark((p + "/attention/704x64").c_str(), attention, ks, false);
     auto* b5 = benchmark::RegisterBenchmark((p + "/attention_s8/704x64").c_str(), attention, ks, true);
@@ -151,7 +160,8 @@ int main(int argc, char** argv) {
   int bargc = static_cast<int>(bargv.size());
   register_all();
   benchmark::Initialize(&bargc, bargv.data());
-  std::printf("dt-bench-micro: cpu %s\n", kern::cpu_features());
+  const char* tile = kern::bf16_linear_tile();
+  std::printf("dt-bench-micro: cpu %s%s%s\n", kern::cpu_features(), *tile ? "; x86-avx512 bf16 tile: " : "", tile);
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   return 0;

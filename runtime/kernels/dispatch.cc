@@ -7,6 +7,9 @@
 #include "runtime/kernels/cpu_features.h"
 #include "runtime/kernels/quant_types.h"
 #include "runtime/kernels/ref/attention.h"
+#if defined(__x86_64__)
+#include "runtime/kernels/x86/kernels_x86.h"
+#endif
 
 namespace dtrt {
 namespace kern {
@@ -64,7 +67,38 @@ bool select_kernels(const char* name) {
   const KernelSet* ks = find_kernels(name);
   if (ks == nullptr) return false;
   g_active = ks;
+  if (ks == avx512_kernels()) bf16_linear_tile();  // measure the bf16 tile now, not in a frame
   return true;
+}
+
+namespace {
+// True when the x86-avx512 set (and so the code that measures and runs its tiles) runs here.
+bool have_avx512_set() {
+  const KernelSet* ks = avx512_kernels();
+  return ks != nullptr && (ks->needs & cpu_feature_bits()) == ks->needs;
+}
+}  // namespace
+
+const char* bf16_linear_tile() {
+#if defined(__x86_64__)
+  if (have_avx512_set()) return avx512::bf16_tile() == avx512::Bf16Tile::kDot ? "vdpbf16ps" : "widen";
+#endif
+  return "";
+}
+
+bool select_bf16_linear_tile(const char* name) {
+#if defined(__x86_64__)
+  if (!have_avx512_set() || name == nullptr) return false;
+  if (std::strcmp(name, "auto") == 0) avx512::set_bf16_tile(avx512::Bf16Tile::kAuto);
+  else if (std::strcmp(name, "vdpbf16ps") == 0) avx512::set_bf16_tile(avx512::Bf16Tile::kDot);
+  else if (std::strcmp(name, "widen") == 0) avx512::set_bf16_tile(avx512::Bf16Tile::kWiden);
+  else return false;
+  bf16_linear_tile();  // "auto": measure now
+  return true;
+#else
+  (void)name;
+  return false;
+#endif
 }
 
 const KernelSet& kernels() {

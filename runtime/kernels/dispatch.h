@@ -97,6 +97,16 @@ constexpr int kMaxKernelSets = 8;
 int available_kernels(const KernelSet** out, int max);
 // Every set built into this binary, runnable here or not (tests, --version).
 int built_kernels(const KernelSet** out, int max);
+// The x86-avx512 set's bf16 Linear has two tiles (docs/performance.md): "vdpbf16ps"
+// (native bf16 dot products) and "widen" (bf16 widened into the fp32 FMA tile). Which one
+// runs is chosen once per process by a measured issue rate of the two instructions (a few
+// microseconds, no allocation; select_kernels measures when it activates the set).
+// bf16_linear_tile() names the tile that set runs here, or "" when this CPU/build has no
+// x86-avx512 set. select_bf16_linear_tile forces "vdpbf16ps" / "widen" ("auto": measure
+// again); false, changing nothing, for another name or without the set. Both tiles match
+// ref::linear_bf16 within the float tolerance; tests and dt-bench force each one.
+const char* bf16_linear_tile();
+bool select_bf16_linear_tile(const char* name);
 // The CPU features seen, as text ("avx2 fma avx512f/bw/vl/dq …", "asimd dotprod i8mm bf16").
 const char* cpu_features();
 

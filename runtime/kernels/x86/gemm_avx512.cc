@@ -1,5 +1,6 @@
-// AVX-512 Linear kernels: fp32 (FMA), bf16 (AVX512_BF16 vdpbf16ps), int8 (AVX512_VNNI
-// vpdpbusd), and the plain product c = a·b used by attention. They must match the scalar
+// AVX-512 Linear kernels: fp32 (FMA), bf16 widened into the FMA tile (the vdpbf16ps tile
+// is gemm_bf16_avx512.cc), int8 (AVX512_VNNI vpdpbusd), and the plain product c = a·b used
+// by attention. They must match the scalar
 // references of runtime/kernels/ref/gemm.h: int8 bit-exactly, fp32/bf16 within the float
 // tolerance of tests/unit/gemm_simd_test.cc.
 //
@@ -267,11 +268,12 @@ void linear_f32(const float* x, int64_t M, int64_t K, int64_t ldx, const float* 
 
 // --- bf16 ---------------------------------------------------------------------------
 
-// bf16: vdpbf16ps retires at half the rate of fp32 FMA on the machines measured here
-// (docs/performance.md), so the bf16 Linear rounds its input to bf16 (vcvtneps2bf16, as
-// the reference), widens each 12-row weight strip to fp32 once per 64-row chunk (exact),
-// and runs the fp32 FMA tile. Same products, fp32 sums: within the float tolerance.
-void linear_bf16(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16_t* w, const float* bias, int64_t N,
+// The widening bf16 tile, for CPUs where vdpbf16ps issues at half the fp32 FMA rate (the
+// Intel host of docs/performance.md): the input rounded to bf16 (vcvtneps2bf16, as the
+// reference), each 12-row weight strip widened to fp32 once per 64-row chunk (exact), and
+// the fp32 FMA tile. Same products, fp32 sums: within the float tolerance. The native
+// vdpbf16ps tile and the per-CPU choice between the two: gemm_bf16_avx512.cc.
+void linear_bf16_widen(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16_t* w, const float* bias, int64_t N,
                  float* y, int64_t ldy, Act act, void* pack) {
   float* pk = static_cast<float*>(pack);
   float* strip = pk + kLinearChunkM * K;  // [kNR][K] widened weights (room for 16 rows in the pack scratch)

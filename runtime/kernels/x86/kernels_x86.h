@@ -33,6 +33,16 @@ namespace avx512 {
 DTRT_X86_KERNELS
 void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
 void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
+// The bf16 Linear has two tiles (gemm_bf16_avx512.cc): native vdpbf16ps, and bf16 widened
+// into the fp32 FMA tile (gemm_avx512.cc). linear_bf16 runs bf16_tile(): chosen once by a
+// measured issue rate (kAuto: not chosen yet, measure on the next call), or forced.
+enum class Bf16Tile : int { kAuto = 0, kDot = 1, kWiden = 2 };
+void linear_bf16_dot(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16_t* w, const float* bias,
+                     int64_t N, float* y, int64_t ldy, Act act, void* pack);
+void linear_bf16_widen(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16_t* w, const float* bias,
+                       int64_t N, float* y, int64_t ldy, Act act, void* pack);
+Bf16Tile bf16_tile();
+void set_bf16_tile(Bf16Tile t);
 }
 namespace avx2 {
 DTRT_X86_KERNELS
