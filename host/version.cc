@@ -13,7 +13,9 @@ std::string version_text(const char* tool) {
   const kern::KernelSet* sets[8];
   const int n = kern::available_kernels(sets, 8);
   for (int i = 0; i < n; ++i) s += std::string(" ") + sets[i]->name;
-  s += " (auto: " + std::string(kern::kernels().name) + ")\ncpu: " + kern::cpu_features();
+  s += " (auto: " + std::string(kern::kernels().name) + ")";
+  if (*kern::bf16_linear_tile()) s += std::string("\nx86-avx512 bf16 Linear tile: ") + kern::bf16_linear_tile();
+  s += std::string("\ncpu: ") + kern::cpu_features();
   return s;
 }
 

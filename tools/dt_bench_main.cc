@@ -2,7 +2,8 @@
 // measured instruction peak and against the PyTorch reference (tools/bench_peer.py, run by
 // tools/bench.sh in the same run). JSON with --json.
 //   dt-bench --model M.dtm [--rig RIG.json] [--threads N] [--warmup N] [--frames N | --seconds S]
-//            [--kernels auto|NAME] [--peer-json PEER.json] [--json OUT.json]
+//            [--kernels auto|NAME] [--bf16-tile auto|vdpbf16ps|widen] [--peer-json PEER.json]
+//            [--json OUT.json]
 // Prints: the kernel set; the peak probe (tools/bench/peak_probe.h: asm loops of each
 // multiply-add instruction the CPU has, on 1 and on N threads, as instructions per cycle at
 // the clock measured by a dependent add chain, and as GOP/s); per stage and per frame the
@@ -189,7 +190,7 @@ struct StageFigures {
 
 int main(int argc, char** argv) {
   Cli cli("dt-bench", "How fast the tokenizer and its hot kernels run here, against the measured instruction peak.");
-  std::string model_path, rig_path = default_rig_path(), json_path, peer_path, kernels = "auto";
+  std::string model_path, rig_path = default_rig_path(), json_path, peer_path, kernels = "auto", bf16_tile = "auto";
   int threads = 2, frames = 3, warmup = 1;
   double seconds = 0;
   cli.model(&model_path).required();
@@ -201,11 +202,17 @@ int main(int argc, char** argv) {
       cli.number("--seconds", &seconds, 0.001, 86400.0, "time frames until S seconds have passed (at least one)");
   o_seconds.excludes(o_frames);
   cli.kernels(&kernels);
+  cli.choice("--bf16-tile", &bf16_tile, {"auto", "vdpbf16ps", "widen"},
+             "x86-avx512's bf16 Linear tile (auto: chosen by a measured rate; to A/B the two)");
   cli.input_file("--peer-json", &peer_path, "PEER.json", "the PyTorch reference's times (tools/bench_peer.py)");
   cli.json(&json_path);
   if (const int rc = cli.parse(argc, argv); rc != kCliContinue) return rc;
   if (!kern::select_kernels(kernels.c_str())) {
     std::fprintf(stderr, "dt-bench: kernel set '%s' not available here\n", kernels.c_str());
+    return 2;
+  }
+  if (bf16_tile != "auto" && !kern::select_bf16_linear_tile(bf16_tile.c_str())) {
+    std::fprintf(stderr, "dt-bench: --bf16-tile %s needs the x86-avx512 kernel set\n", bf16_tile.c_str());
     return 2;
   }
   HostModel model;
@@ -221,8 +228,9 @@ int main(int argc, char** argv) {
   ThreadPool pool(threads);
   const kern::KernelSet& ks = kern::kernels();
   const std::string precision = model_precision(model.file);
-  std::printf("dt-bench: %s (%s preset, %s), %d thread(s), kernels %s, cpu: %s\n", model_path.c_str(), cfg.preset,
-              precision.c_str(), threads, ks.name, kern::cpu_features());
+  const char* tile = kern::bf16_linear_tile();
+  std::printf("dt-bench: %s (%s preset, %s), %d thread(s), kernels %s%s%s, cpu: %s\n", model_path.c_str(),
+              cfg.preset, precision.c_str(), threads, ks.name, *tile ? ", bf16 tile " : "", tile, kern::cpu_features());
 
   const bench::PeakProbe probe = bench::measure_peaks(threads);
   print_probe(probe);
@@ -449,7 +457,8 @@ int main(int argc, char** argv) {
   if (!json_path.empty()) {
     JsonWriter j;
     j.begin_object().field("model", model_path).field("preset", cfg.preset).field("threads", threads);
-    j.field("kernels", ks.name).field("cpu", kern::cpu_features()).field("precision", precision);
+    j.field("kernels", ks.name).field("bf16_tile", kern::bf16_linear_tile()).field("cpu", kern::cpu_features());
+    j.field("precision", precision);
     j.field("warmup", warmup).field("frames", frame_s.size());
     write_peak_json(probe, &j);
     j.field("probe_suspect", roof.suspect.size()).key("probe_suspect_figures").begin_array();

@@ -17,8 +17,11 @@
 // [K2][16][2] (K2 = ⌈K/2⌉, an odd K padded with a zero), one zmm per pair index; the
 // weights stay row-major bf16 as the model file stores them, and one weight PAIR (32 bits)
 // of one output row is broadcast per vdpbf16ps, so a lane is an input row, as in the fp32
-// and int8 tiles. Full chunks run 4 panels × 6 channels (4 input loads, 6 broadcasts per
-// 24 vdpbf16ps), partial ones 2 or 1 panels × 12 channels; 24 (or 12) fp32 accumulators.
+// and int8 tiles. The tile is 2 panels × 12 channels (2 input loads and 12 broadcasts per
+// 24 vdpbf16ps, 24 fp32 accumulators), 1 × 12 for an odd last panel. The int8 kernel's
+// 4 × 6 tile for full chunks measured 8 % slower here (173 against 188 G multiply-adds/s at
+// the fc1 shape, one thread): its 4-panel input (49 KB at K = 384) does not stay in L1,
+// and it transposes 4 panels per 6 output channels in the epilogue.
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #pragma GCC diagnostic ignored "-Wuninitialized"
@@ -200,15 +203,8 @@ void linear_bf16_dot(const float* x, int64_t M, int64_t K, int64_t ldx, const ui
     pack_bf16(x + c0 * ldx, mc, K, ldx, pk);
     float* yc = y + c0 * ldy;
     const int64_t np = panels(mc);
-    if (np == 4) {
-      strip_dot<4, 6>(pk, K2, K, 0, mc, w, bias, N, yc, ldy, act);
-      continue;
-    }
     int64_t p = 0;
-    if (np >= 2) {
-      strip_dot<2, 12>(pk, K2, K, 0, mc, w, bias, N, yc, ldy, act);
-      p = 2;
-    }
+    for (; np - p >= 2; p += 2) strip_dot<2, 12>(pk, K2, K, p, mc, w, bias, N, yc, ldy, act);
     if (np - p == 1) strip_dot<1, 12>(pk, K2, K, p, mc, w, bias, N, yc, ldy, act);
   }
 }
