@@ -9,6 +9,7 @@
 // an output by less than K·1.2e-38, far under the absolute 1e-7.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -143,8 +144,11 @@ TEST(GemmBf16, TileSelection) {
   EXPECT_STREQ(kern::bf16_linear_tile(), "widen");
   ASSERT_TRUE(kern::select_bf16_linear_tile("vdpbf16ps"));
   EXPECT_STREQ(kern::bf16_linear_tile(), "vdpbf16ps");
+  const auto t0 = std::chrono::steady_clock::now();
   ASSERT_TRUE(kern::select_bf16_linear_tile("auto"));  // measured again
+  const double us = std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
   const std::string again = kern::bf16_linear_tile();
+  std::printf("[ bf16 ] measuring the two rates took %.1f us; chose %s\n", us, again.c_str());
   EXPECT_TRUE(again == "vdpbf16ps" || again == "widen") << again;
 }
 

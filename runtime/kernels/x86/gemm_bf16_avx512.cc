@@ -261,11 +261,11 @@ uint64_t rate_ticks(int iters) {
 int g_tile = 0;
 
 Bf16Tile measure_tile() {
-  constexpr int kIters = 128;  // 3072 instructions ≈ 1.5 k cycles each at 2 per cycle
+  constexpr int kIters = 64;  // 1536 instructions ≈ 800 cycles each at 2 per cycle
   uint64_t dot = ~0ull, fma = ~0ull;
   rate_ticks<true>(kIters);  // warm-up: the 512-bit units, the frequency licence on Intel
   rate_ticks<false>(kIters);
-  for (int rep = 0; rep < 5; ++rep) {  // the fastest of interleaved runs: a preemption only slows one
+  for (int rep = 0; rep < 3; ++rep) {  // the fastest of interleaved runs: a preemption only slows one
     const uint64_t d = rate_ticks<true>(kIters), f = rate_ticks<false>(kIters);
     dot = d < dot ? d : dot;
     fma = f < fma ? f : fma;
