@@ -104,9 +104,10 @@ void check_case(const Variant& v, const Case& c, const std::vector<float>& xbuf,
         }
         continue;
       }
-      double mag = bias ? std::fabs(bias[n]) : 0.0;
+      double mag = bias ? std::fabs(static_cast<double>(bias[n])) : 0.0;
       for (int64_t k = 0; k < c.K; ++k)
-        mag += std::fabs(static_cast<double>(bf16_to_f32(f32_to_bf16(x[m * ldx + k]))) * bf16_to_f32(w[n * c.K + k]));
+        mag += std::fabs(static_cast<double>(bf16_to_f32(f32_to_bf16(x[m * ldx + k]))) *
+                         static_cast<double>(bf16_to_f32(w[n * c.K + k])));
       ASSERT_NEAR(y1[i], y0[i], 1e-5 * mag + 1e-7) << where;
     }
   ASSERT_EQ(y1.back(), -7.0f) << v.name() << " " << what << ": wrote past the last row";
