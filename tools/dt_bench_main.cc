@@ -228,7 +228,7 @@ int main(int argc, char** argv) {
   ThreadPool pool(threads);
   const kern::KernelSet& ks = kern::kernels();
   const std::string precision = model_precision(model.file);
-  const char* tile = kern::bf16_linear_tile();
+  const char* tile = &ks == kern::avx512_kernels() ? kern::bf16_linear_tile() : "";  // only that set has two
   std::printf("dt-bench: %s (%s preset, %s), %d thread(s), kernels %s%s%s, cpu: %s\n", model_path.c_str(),
               cfg.preset, precision.c_str(), threads, ks.name, *tile ? ", bf16 tile " : "", tile, kern::cpu_features());
 
@@ -457,7 +457,7 @@ int main(int argc, char** argv) {
   if (!json_path.empty()) {
     JsonWriter j;
     j.begin_object().field("model", model_path).field("preset", cfg.preset).field("threads", threads);
-    j.field("kernels", ks.name).field("bf16_tile", kern::bf16_linear_tile()).field("cpu", kern::cpu_features());
+    j.field("kernels", ks.name).field("bf16_tile", tile).field("cpu", kern::cpu_features());
     j.field("precision", precision);
     j.field("warmup", warmup).field("frames", frame_s.size());
     write_peak_json(probe, &j);
