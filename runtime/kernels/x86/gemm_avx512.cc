@@ -1,17 +1,14 @@
-// AVX-512 Linear kernels: fp32 (FMA), bf16 (AVX512_BF16 vdpbf16ps), int8 (AVX512_VNNI
-// vpdpbusd), and the plain product c = a·b used by attention. They must match the scalar
-// references of runtime/kernels/ref/gemm.h: int8 bit-exactly, fp32/bf16 within the float
-// tolerance of tests/unit/gemm_simd_test.cc.
+// AVX-512 Linear kernels: fp32 (FMA), bf16 (AVX512_BF16 vdpbf16ps), and the plain product
+// c = a·b used by attention (the int8 Linear is in gemm_s8_avx512.cc). They must match the
+// scalar references of runtime/kernels/ref/gemm.h within the float tolerance of
+// tests/unit/gemm_simd_test.cc.
 //
-// Scheme (runtime/kernels/quant_types.h): the input x is packed per 64-row chunk into
-// panels of 16 rows (fp32 [K][16], int8 [K/4][16][4] as u8 = q + 128; the bf16 Linear uses
-// the fp32 panel of bf16-rounded inputs and widened weights, see linear_bf16);
-// the weights stay row-major as the model file stores them and are BROADCAST, 1, 2 or 4
-// consecutive values of one output row at a time. A register tile is 2 panels (32 rows) ×
-// 12 output channels = 24 zmm accumulators, whose lanes are rows: the epilogue (bias,
-// dequantise, ReLU) runs per output channel on whole vectors, then the tile is transposed
-// into y through a small stack buffer. u8×s8: Σ(q+128)·w = Σq·w + 128·Σw, so the int8
-// kernel subtracts 128·wsum[n] (precomputed row sums) and is exact.
+// Scheme: the input x is packed per 64-row chunk into panels of 16 rows (fp32 [K][16]; the
+// bf16 Linear uses the fp32 panel of bf16-rounded inputs and widened weights, see
+// linear_bf16); the weights stay row-major as the model file stores them and are
+// BROADCAST, one value of one output row at a time. A register tile is 2 panels (32 rows) ×
+// 12 output channels = 24 zmm accumulators, whose lanes are rows: the epilogue (bias, ReLU)
+// runs per output channel on whole vectors, then the tile is transposed into y in registers.
 // GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
@@ -91,65 +88,7 @@ void pack_f32(const float* x, int64_t mc, int64_t K, int64_t ldx, float* pk, boo
   }
 }
 
-// int8 panel [K4/4][16][4] bytes as u8 (q + 128); K padded to K4 with q = 0 (byte 128).
-inline __m128i quant16(const float* x, __m512 inv, __mmask16 m) {
-  __m512 v = _mm512_mul_ps(_mm512_maskz_loadu_ps(m, x), inv);
-  v = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(v, v, _CMP_ORD_Q), v);  // NaN → 0 first, as quantize_s8
-  v = _mm512_max_ps(_mm512_min_ps(v, _mm512_set1_ps(127.0f)), _mm512_set1_ps(-127.0f));
-  return _mm512_cvtepi32_epi8(_mm512_cvtps_epi32(v));  // round half to even (MXCSR default)
-}
-void pack_s8(const float* x, int64_t mc, int64_t K, int64_t ldx, float inv_scale, uint8_t* pk) {
-  const int64_t K4 = (K + 3) / 4 * 4, G = K4 / 4;
-  const __m512 inv = _mm512_set1_ps(inv_scale);
-  const __m128i bias128 = _mm_set1_epi8(static_cast<char>(0x80));
-  for (int64_t p = 0; p < panels(mc); ++p) {
-    uint8_t* dst = pk + p * G * 64;
-    for (int64_t r = 0; r < kP; ++r) {
-      const int64_t m = p * kP + r;
-      if (m >= mc) {
-        for (int64_t g = 0; g < G; ++g) std::memset(dst + g * 64 + r * 4, 0x80, 4);
-        continue;
-      }
-      const float* xr = x + m * ldx;
-      for (int64_t k = 0; k < K4; k += 16) {
-        const int64_t left = K - k;
-        const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff)
-                                        : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
-        const __m128i q = _mm_xor_si128(quant16(xr + k, inv, mk), bias128);
-        const int64_t groups = (K4 - k) / 4 < 4 ? (K4 - k) / 4 : 4;
-        alignas(16) int32_t w4[4];
-        _mm_store_si128(reinterpret_cast<__m128i*>(w4), q);
-        for (int64_t t = 0; t < groups; ++t) std::memcpy(dst + (k / 4 + t) * 64 + r * 4, &w4[t], 4);
-      }
-    }
-  }
-}
-
 }  // namespace
-
-// Per-row symmetric int8 (ref::quantize_rows_s8, bit-exact): max|x| with NaN ignored
-// (max_ps returns its second operand when the first is NaN), then quant16.
-void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale) {
-  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
-  for (int64_t r = 0; r < rows; ++r) {
-    const float* xr = x + r * ldx;
-    __m512 mx = _mm512_setzero_ps();
-    for (int64_t i = 0; i < n; i += 16) {
-      const int64_t left = n - i;
-      const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
-      mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(mk, xr + i), abs_mask), mx);
-    }
-    const float m = _mm512_reduce_max_ps(mx);
-    scale[r] = m / 127.0f;
-    if (!q) continue;
-    const __m512 inv = _mm512_set1_ps(m > 0.0f ? 1.0f / scale[r] : 0.0f);
-    for (int64_t i = 0; i < n; i += 16) {
-      const int64_t left = n - i;
-      const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
-      _mm_mask_storeu_epi8(q + r * ldq + i, mk, quant16(xr + i, inv, mk));
-    }
-  }
-}
 
 namespace {
 
@@ -306,153 +245,7 @@ void linear_bf16(const float* x, int64_t M, int64_t K, int64_t ldx, const uint16
   }
 }
 
-// --- int8 ------------------------------------------------------------------------------
-
-namespace {
-inline int32_t load_quad(const int8_t* row, int64_t g, int64_t K) {
-  int32_t v = 0;
-  const int64_t have = K - 4 * g;
-  std::memcpy(&v, row + 4 * g, static_cast<size_t>(have >= 4 ? 4 : have));  // missing weights are 0
-  return v;
-}
-
-template <int NP, bool kStrided>
-void tile_s8(const uint8_t* pk, int64_t G, int64_t K, const int8_t* w0, const int8_t* const* wr, __m512i* out) {
-  __m512i c[NP * kNR];
-#pragma GCC unroll 24
-  for (int i = 0; i < NP * kNR; ++i) c[i] = _mm512_setzero_si512();
-  const uint8_t* a0 = pk;
-  const uint8_t* a1 = pk + G * 64;
-  const int8_t* rb[3] = {w0, w0 + 4 * K, w0 + 8 * K};
-  const int64_t Gfull = K / 4;
-  for (int64_t g = 0; g < Gfull; ++g) {
-    const __m512i x0 = _mm512_load_si512(a0 + g * 64);
-    const __m512i x1 = NP == 2 ? _mm512_load_si512(a1 + g * 64) : x0;
-#pragma GCC unroll 12
-    for (int j = 0; j < kNR; ++j) {
-      int32_t q;
-      std::memcpy(&q, (kStrided ? rb[j / 4] + (j % 4) * K : wr[j]) + 4 * g, 4);
-      const __m512i b = _mm512_set1_epi32(q);
-      c[j] = _mm512_dpbusd_epi32(c[j], x0, b);
-      if (NP == 2) c[kNR + j] = _mm512_dpbusd_epi32(c[kNR + j], x1, b);
-    }
-  }
-  for (int64_t g = Gfull; g < G; ++g) {  // K % 4: the last group is zero-padded
-    const __m512i x0 = _mm512_load_si512(a0 + g * 64);
-    const __m512i x1 = NP == 2 ? _mm512_load_si512(a1 + g * 64) : x0;
-#pragma GCC unroll 12
-    for (int j = 0; j < kNR; ++j) {  // (unrolled: every c[] index a constant, so c stays in registers)
-      const __m512i b = _mm512_set1_epi32(load_quad(kStrided ? rb[j / 4] + (j % 4) * K : wr[j], g, K));
-      c[j] = _mm512_dpbusd_epi32(c[j], x0, b);
-      if (NP == 2) c[kNR + j] = _mm512_dpbusd_epi32(c[kNR + j], x1, b);
-    }
-  }
-#pragma GCC unroll 24
-  for (int i = 0; i < NP * kNR; ++i) out[i] = c[i];
-}
-// The full-chunk int8 tile: all 4 panels (64 rows) × 6 channels, 24 accumulators; per
-// group of 4 k it loads 4 input vectors and 6 broadcasts for 24 vpdpbusd (the 2 × 12 tile
-// needs 14 loads for the same work).
-template <bool kStrided>
-void tile_s8_4x6(const uint8_t* pk, int64_t G, int64_t K, const int8_t* w0, const int8_t* const* wr, __m512i* out) {
-  __m512i c[24];
-#pragma GCC unroll 24
-  for (int i = 0; i < 24; ++i) c[i] = _mm512_setzero_si512();
-  const uint8_t* a0 = pk;
-  const uint8_t* a1 = pk + G * 64;
-  const uint8_t* a2 = pk + 2 * G * 64;
-  const uint8_t* a3 = pk + 3 * G * 64;
-  const int8_t* rb[2] = {w0, w0 + 3 * K};
-  const int64_t Gfull = K / 4;
-  for (int64_t g = 0; g < Gfull; ++g) {
-    const __m512i x0 = _mm512_load_si512(a0 + g * 64), x1 = _mm512_load_si512(a1 + g * 64);
-    const __m512i x2 = _mm512_load_si512(a2 + g * 64), x3 = _mm512_load_si512(a3 + g * 64);
-#pragma GCC unroll 6
-    for (int j = 0; j < 6; ++j) {
-      int32_t q;
-      std::memcpy(&q, (kStrided ? rb[j / 3] + (j % 3) * K : wr[j]) + 4 * g, 4);
-      const __m512i b = _mm512_set1_epi32(q);
-      c[j] = _mm512_dpbusd_epi32(c[j], x0, b);
-      c[6 + j] = _mm512_dpbusd_epi32(c[6 + j], x1, b);
-      c[12 + j] = _mm512_dpbusd_epi32(c[12 + j], x2, b);
-      c[18 + j] = _mm512_dpbusd_epi32(c[18 + j], x3, b);
-    }
-  }
-  for (int64_t g = Gfull; g < G; ++g) {  // K % 4: the last group is zero-padded
-    const __m512i x[4] = {_mm512_load_si512(a0 + g * 64), _mm512_load_si512(a1 + g * 64),
-                          _mm512_load_si512(a2 + g * 64), _mm512_load_si512(a3 + g * 64)};
-#pragma GCC unroll 6
-    for (int j = 0; j < 6; ++j) {  // (unrolled: every c[] index a constant, so c stays in registers)
-      const __m512i b = _mm512_set1_epi32(load_quad(kStrided ? rb[j / 3] + (j % 3) * K : wr[j], g, K));
-#pragma GCC unroll 4
-      for (int p = 0; p < 4; ++p) c[6 * p + j] = _mm512_dpbusd_epi32(c[6 * p + j], x[p], b);
-    }
-  }
-#pragma GCC unroll 24
-  for (int i = 0; i < 24; ++i) out[i] = c[i];
-}
-
-}  // namespace
-
-void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w, const float* deq,
-               const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy, Act act, int8_t* yq,
-               float out_inv_scale, void* pack) {
-  uint8_t* pk = static_cast<uint8_t*>(pack);
-  const int64_t G = (K + 3) / 4;
-  const float inv = 1.0f / in_scale;
-  for (int64_t c0 = 0; c0 < M; c0 += kLinearChunkM) {
-    const int64_t mc = M - c0 < kLinearChunkM ? M - c0 : kLinearChunkM;
-    pack_s8(x + c0 * ldx, mc, K, ldx, inv, pk);
-    const Store sc{yq ? nullptr : y + c0 * ldy, yq ? yq + c0 * ldy : nullptr, ldy, out_inv_scale, act};
-    if (panels(mc) == 4) {  // a full chunk: the 4 × 6 tile
-      for (int64_t n0 = 0; n0 < N; n0 += 6) {
-        const int nr = N - n0 < 6 ? static_cast<int>(N - n0) : 6;
-        const int8_t* wr[6];
-        for (int j = 0; j < 6; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
-        __m512i acc[24];
-        if (nr == 6) tile_s8_4x6<true>(pk, G, K, w + n0 * K, wr, acc);
-        else tile_s8_4x6<false>(pk, G, K, w + n0 * K, wr, acc);
-        for (int half = 0; half < 2; ++half) {  // panels (0, 1) and (2, 3) through the shared epilogue
-          __m512 v[2 * kNR];
-          for (int q = 0; q < 2; ++q)
-            for (int j = 0; j < nr; ++j) {
-              const __m512i t = _mm512_sub_epi32(acc[(2 * half + q) * 6 + j], _mm512_set1_epi32(128 * wsum[n0 + j]));
-              v[q * kNR + j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(t), _mm512_set1_ps(deq[n0 + j]),
-                                               _mm512_set1_ps(bias ? bias[n0 + j] : 0.0f));
-            }
-          store_tile(v, 2, nr, 2 * half * kP, mc, n0, sc);
-        }
-      }
-      continue;
-    }
-    for (int64_t n0 = 0; n0 < N; n0 += kNR) {
-      const int nr = N - n0 < kNR ? static_cast<int>(N - n0) : kNR;
-      const int8_t* wr[kNR];
-      for (int j = 0; j < kNR; ++j) wr[j] = w + (n0 + (j < nr ? j : nr - 1)) * K;
-      const int8_t* w0 = w + n0 * K;
-      for (int64_t p = 0; p < panels(mc); p += 2) {
-        __m512i acc[2 * kNR];
-        const int np = panels(mc) - p >= 2 ? 2 : 1;
-        const uint8_t* a = pk + p * G * 64;
-        if (nr == kNR) {
-          if (np == 2) tile_s8<2, true>(a, G, K, w0, wr, acc);
-          else tile_s8<1, true>(a, G, K, w0, wr, acc);
-        } else {
-          if (np == 2) tile_s8<2, false>(a, G, K, w0, wr, acc);
-          else tile_s8<1, false>(a, G, K, w0, wr, acc);
-        }
-        __m512 v[2 * kNR];
-        for (int q = 0; q < np; ++q)
-          for (int j = 0; j < nr; ++j) {
-            const __m512i t = _mm512_sub_epi32(acc[q * kNR + j], _mm512_set1_epi32(128 * wsum[n0 + j]));
-            v[q * kNR + j] = _mm512_fmadd_ps(_mm512_cvtepi32_ps(t), _mm512_set1_ps(deq[n0 + j]),
-                                             _mm512_set1_ps(bias ? bias[n0 + j] : 0.0f));
-          }
-        store_tile(v, np, nr, p * kP, mc, n0, sc);
-      }
-    }
-  }
-}
+// The int8 Linear and quantize_rows_s8 are in gemm_s8_avx512.cc.
 
 // --- c = a·b (attention P·V), vector over the output columns ---------------------------
 

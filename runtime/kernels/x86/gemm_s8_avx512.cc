@@ -1,0 +1,257 @@
+// AVX-512 VNNI int8 Linear (vpdpbusd) and the per-row int8 quantiser. Bit-exact with the
+// scalar references of runtime/kernels/ref/gemm.h (tests/unit/gemm_simd_test.cc,
+// kernel_branches_test.cc): int32 core, then the same fp32 epilogue per output.
+//
+// Scheme (docs/performance.md, "How the Linear kernels work"): per block of kMB input rows
+// the input is quantised once into u8 rows [kMB][K4] (q + 128, K padded to K4 with q = 0),
+// and per strip of kNS output channels the row-major weights are repacked into the VNNI
+// layout [K4/4][16 channels][4 k] (16-row blocks of 4-byte groups transposed in registers),
+// both in the call's pack scratch. The weights are then the vector operand (lanes = output
+// channels) and 4 input bytes of one row the broadcast: a register tile is kMR rows × kNV
+// vectors (8 × 48 channels, 24 accumulators), per group of 4 k 3 weight loads and 8
+// broadcasts from memory for 24 vpdpbusd. Lanes are channels, so the epilogue (subtract
+// 128·Σw, convert, fma with deq and bias, ReLU, requantise) loads deq / wsum / bias as
+// vectors and stores whole rows: no transpose. u8×s8: Σ(q+128)·w = Σq·w + 128·Σw.
+// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#endif
+#include <immintrin.h>
+
+#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__)
+#error "gemm_s8_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
+#endif
+
+#include <cstring>
+
+#include "runtime/kernels/dispatch.h"
+#include "runtime/kernels/quant_types.h"
+#include "runtime/kernels/x86/kernels_x86.h"
+
+namespace dtrt {
+namespace kern {
+namespace avx512 {
+
+namespace {
+
+constexpr int kMR = 8;     // input rows per register tile (the broadcasts)
+constexpr int kNV = 3;     // weight vectors (16 output channels each) per register tile
+constexpr int kNT = 16 * kNV;
+constexpr int64_t kMB = 2 * kLinearChunkM;  // input rows quantised per block (a graph task's rows)
+constexpr int64_t kNS = 4 * kNT;            // output channels repacked per weight strip
+// Both fit in the scratch the planner gives every Linear: kMB·K4 + kNS·K4 bytes.
+static_assert(kMB + kNS <= (kLinearChunkM + 16) * static_cast<int64_t>(sizeof(float)),
+              "the int8 blocks must fit kern::linear_pack_bytes(K)");
+
+inline __mmask16 mask16(int64_t left) {
+  return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
+}
+inline __mmask64 mask64(int64_t left) {
+  return left >= 64 ? ~static_cast<__mmask64>(0) : (left > 0 ? (static_cast<__mmask64>(1) << left) - 1 : 0);
+}
+
+// quantize_s8 on 16 values (bit-exact): NaN → 0 first, clamp to ±127, round half to even
+// (vcvtps2dq under the default MXCSR, as std::nearbyint).
+inline __m128i quant16v(__m512 v) {
+  v = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(v, v, _CMP_ORD_Q), v);
+  v = _mm512_max_ps(_mm512_min_ps(v, _mm512_set1_ps(127.0f)), _mm512_set1_ps(-127.0f));
+  return _mm512_cvtepi32_epi8(_mm512_cvtps_epi32(v));
+}
+inline __m128i quant16(const float* x, __m512 inv, __mmask16 m) {
+  return quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(m, x), inv));
+}
+
+// --- Packing ---------------------------------------------------------------------------
+
+// Input rows as u8 [mb][K4] (q + 128); the K4 − K padding bytes are 128 (q = 0).
+void pack_rows_s8(const float* x, int64_t mb, int64_t K, int64_t K4, int64_t ldx, float inv_scale, uint8_t* pk) {
+  const __m512 inv = _mm512_set1_ps(inv_scale);
+  const __m128i bias128 = _mm_set1_epi8(static_cast<char>(0x80));
+  for (int64_t m = 0; m < mb; ++m)
+    for (int64_t k = 0; k < K4; k += 16)  // k < K4 implies k < K: every store has a real value
+      _mm_mask_storeu_epi8(pk + m * K4 + k, mask16(K4 - k),
+                           _mm_xor_si128(quant16(x + m * ldx + k, inv, mask16(K - k)), bias128));
+}
+
+// In-register transpose of a 16×16 matrix of 32-bit elements (unpack, 128-bit lane shuffles).
+inline void transpose16x16_epi32(__m512i* r) {
+  __m512i t[16];
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_epi32(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_epi32(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[4 * i] = _mm512_unpacklo_epi64(t[4 * i], t[4 * i + 2]);
+    r[4 * i + 1] = _mm512_unpackhi_epi64(t[4 * i], t[4 * i + 2]);
+    r[4 * i + 2] = _mm512_unpacklo_epi64(t[4 * i + 1], t[4 * i + 3]);
+    r[4 * i + 3] = _mm512_unpackhi_epi64(t[4 * i + 1], t[4 * i + 3]);
+  }
+  for (int h = 0; h < 2; ++h)
+    for (int i = 0; i < 4; ++i) {
+      t[8 * h + i] = _mm512_shuffle_i32x4(r[8 * h + i], r[8 * h + 4 + i], 0x88);
+      t[8 * h + 4 + i] = _mm512_shuffle_i32x4(r[8 * h + i], r[8 * h + 4 + i], 0xdd);
+    }
+  for (int i = 0; i < 8; ++i) {
+    r[i] = _mm512_shuffle_i32x4(t[i], t[8 + i], 0x88);
+    r[8 + i] = _mm512_shuffle_i32x4(t[i], t[8 + i], 0xdd);
+  }
+}
+
+// One register tile's weights, channels n0 .. n0 + nc (nc ≤ kNT), as [G][nv][16][4]: group
+// g of vector v at dst + (g·nv + v)·64, so the tile streams one pointer. Channels past nc
+// and k past K are 0 (they add nothing; their outputs are never stored).
+void pack_tile_weights(const int8_t* w, int64_t K, int64_t G, int64_t nc, int nv, int8_t* dst) {
+  for (int v = 0; v < nv; ++v) {
+    const int64_t rows = nc - 16 * v < 16 ? nc - 16 * v : 16;
+    const int8_t* src = w + 16 * v * K;
+    for (int64_t k0 = 0; k0 < K; k0 += 64) {
+      const __mmask64 mk = mask64(K - k0);
+      __m512i r[16];
+      for (int i = 0; i < 16; ++i) r[i] = i < rows ? _mm512_maskz_loadu_epi8(mk, src + i * K + k0) : _mm512_setzero_si512();
+      transpose16x16_epi32(r);  // r[j] = group k0/4 + j of the 16 channels
+      const int64_t g0 = k0 / 4, n = G - g0 < 16 ? G - g0 : 16;
+      for (int64_t j = 0; j < n; ++j) _mm512_store_si512(dst + ((g0 + j) * nv + v) * 64, r[j]);
+    }
+  }
+}
+
+// --- Register tile and epilogue --------------------------------------------------------
+
+struct Out {
+  const float* deq;
+  const int32_t* wsum;
+  const float* bias;  // may be null
+  float* y;           // fp32 out (when yq is null)
+  int8_t* yq;         // int8 out, quantize_s8(·, out_inv)
+  int64_t ldy;
+  float out_inv;
+  Act act;
+};
+
+// The epilogue of a tile, per vector of 16 channels (channels n0 .. n0 + nc, rows m0 ..
+// m0 + mr): y = act(fma(float(acc − 128·Σw), deq, bias)), stored as fp32 or requantised.
+void store_tile(const __m512i* c, int mr, int nv, int64_t m0, int64_t n0, int64_t nc, const Out& o) {
+  for (int v = 0; v < nv; ++v) {
+    const int64_t n = n0 + 16 * v;
+    const __mmask16 mk = mask16(nc - 16 * v);
+    const __m512i w128 = _mm512_slli_epi32(_mm512_maskz_loadu_epi32(mk, o.wsum + n), 7);
+    const __m512 deq = _mm512_maskz_loadu_ps(mk, o.deq + n);
+    const __m512 bias = o.bias ? _mm512_maskz_loadu_ps(mk, o.bias + n) : _mm512_setzero_ps();
+    for (int r = 0; r < mr; ++r) {
+      __m512 y = _mm512_fmadd_ps(_mm512_cvtepi32_ps(_mm512_sub_epi32(c[r * nv + v], w128)), deq, bias);
+      if (o.act == Act::kRelu) y = _mm512_max_ps(y, _mm512_setzero_ps());  // = (y > 0 ? y : 0), NaN → 0
+      const int64_t m = m0 + r;
+      if (o.yq)
+        _mm_mask_storeu_epi8(o.yq + m * o.ldy + n, mk, quant16v(_mm512_mul_ps(y, _mm512_set1_ps(o.out_inv))));
+      else
+        _mm512_mask_storeu_ps(o.y + m * o.ldy + n, mk, y);
+    }
+  }
+}
+
+// MR rows (u8, K4 apart from a) × NV weight vectors (bw, [G][NV][16][4]) accumulated over
+// all G groups in registers, then the epilogue. Every accumulator index is a compile-time
+// constant and the sums leave the registers once, after the loop (an epilogue on c itself
+// made GCC keep c in memory and store it every group).
+template <int MR, int NV>
+void tile_s8(const uint8_t* a, int64_t K4, const int8_t* bw, int64_t G, int64_t m0, int64_t n0, int64_t nc,
+             const Out& o) {
+  __m512i c[MR * NV];
+#pragma GCC unroll 24
+  for (int i = 0; i < MR * NV; ++i) c[i] = _mm512_setzero_si512();
+  for (int64_t g = 0; g < G; ++g) {
+    __m512i b[NV];
+#pragma GCC unroll 3
+    for (int v = 0; v < NV; ++v) b[v] = _mm512_load_si512(bw + (g * NV + v) * 64);
+#pragma GCC unroll 8
+    for (int r = 0; r < MR; ++r) {
+      int32_t q;
+      std::memcpy(&q, a + r * K4 + 4 * g, 4);
+      const __m512i x = _mm512_set1_epi32(q);
+#pragma GCC unroll 3
+      for (int v = 0; v < NV; ++v) c[r * NV + v] = _mm512_dpbusd_epi32(c[r * NV + v], x, b[v]);
+    }
+  }
+  __m512i out[MR * NV];
+#pragma GCC unroll 24
+  for (int i = 0; i < MR * NV; ++i) out[i] = c[i];
+  store_tile(out, MR, NV, m0, n0, nc, o);
+}
+
+using TileFn = void (*)(const uint8_t*, int64_t, const int8_t*, int64_t, int64_t, int64_t, int64_t, const Out&);
+
+template <int NV>
+TileFn tile_for_rows(int mr) {
+  switch (mr) {
+    case 1: return tile_s8<1, NV>;
+    case 2: return tile_s8<2, NV>;
+    case 3: return tile_s8<3, NV>;
+    case 4: return tile_s8<4, NV>;
+    case 5: return tile_s8<5, NV>;
+    case 6: return tile_s8<6, NV>;
+    case 7: return tile_s8<7, NV>;
+    default: return tile_s8<8, NV>;
+  }
+}
+static_assert(kMR == 8 && kNV == 3, "tile_for_rows / tile_fn list the tile shapes");
+
+TileFn tile_fn(int mr, int nv) {
+  return nv == 3 ? tile_for_rows<3>(mr) : nv == 2 ? tile_for_rows<2>(mr) : tile_for_rows<1>(mr);
+}
+
+}  // namespace
+
+// Per-row symmetric int8 (ref::quantize_rows_s8, bit-exact): max|x| with NaN ignored
+// (max_ps returns its second operand when the first is NaN), then quant16.
+void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale) {
+  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
+  for (int64_t r = 0; r < rows; ++r) {
+    const float* xr = x + r * ldx;
+    __m512 mx = _mm512_setzero_ps();
+    for (int64_t i = 0; i < n; i += 16)
+      mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(mask16(n - i), xr + i), abs_mask), mx);
+    const float m = _mm512_reduce_max_ps(mx);
+    scale[r] = m / 127.0f;
+    if (!q) continue;
+    const __m512 inv = _mm512_set1_ps(m > 0.0f ? 1.0f / scale[r] : 0.0f);
+    for (int64_t i = 0; i < n; i += 16)
+      _mm_mask_storeu_epi8(q + r * ldq + i, mask16(n - i), quant16(xr + i, inv, mask16(n - i)));
+  }
+}
+
+// Blocks: kMB input rows (quantised once) × strips of kNS channels (repacked once per
+// block), register tiles kMR × kNT inside. Within a strip the tile loop runs rows fastest,
+// so one tile's weights (kNT·K4 bytes) stay in L1 while the block's rows stream past.
+void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w, const float* deq,
+               const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy, Act act, int8_t* yq,
+               float out_inv_scale, void* pack) {
+  const int64_t K4 = (K + 3) / 4 * 4, G = K4 / 4;
+  uint8_t* rows = static_cast<uint8_t*>(pack);                // [kMB][K4]
+  int8_t* strip = reinterpret_cast<int8_t*>(rows + kMB * K4);  // [kNS / kNT][G][kNV][16][4], 64-byte aligned
+  const float inv = 1.0f / in_scale;
+  const Out o{deq, wsum, bias, y, yq, ldy, out_inv_scale, act};
+  for (int64_t mb0 = 0; mb0 < M; mb0 += kMB) {
+    const int64_t mb = M - mb0 < kMB ? M - mb0 : kMB;
+    pack_rows_s8(x + mb0 * ldx, mb, K, K4, ldx, inv, rows);
+    for (int64_t ns0 = 0; ns0 < N; ns0 += kNS) {
+      const int64_t ns = N - ns0 < kNS ? N - ns0 : kNS;
+      for (int64_t t0 = 0; t0 < ns; t0 += kNT) {
+        const int64_t nc = ns - t0 < kNT ? ns - t0 : kNT;
+        pack_tile_weights(w + (ns0 + t0) * K, K, G, nc, static_cast<int>((nc + 15) / 16), strip + t0 * K4);
+      }
+      for (int64_t t0 = 0; t0 < ns; t0 += kNT) {
+        const int64_t nc = ns - t0 < kNT ? ns - t0 : kNT;
+        const int nv = static_cast<int>((nc + 15) / 16);
+        for (int64_t m0 = 0; m0 < mb; m0 += kMR) {
+          const int mr = mb - m0 < kMR ? static_cast<int>(mb - m0) : kMR;
+          tile_fn(mr, nv)(rows + m0 * K4, K4, strip + t0 * K4, G, mb0 + m0, ns0 + t0, nc, o);
+        }
+      }
+    }
+  }
+}
+
+}  // namespace avx512
+}  // namespace kern
+}  // namespace dtrt
