@@ -75,12 +75,14 @@ void pack_rows_s8(const float* x, int64_t mb, int64_t K, int64_t K4, int64_t ldx
 }
 
 // In-register transpose of a 16×16 matrix of 32-bit elements (unpack, 128-bit lane shuffles).
-inline void transpose16x16_epi32(__m512i* r) {
+__attribute__((always_inline)) inline void transpose16x16_epi32(__m512i* r) {
   __m512i t[16];
+#pragma GCC unroll 8
   for (int i = 0; i < 8; ++i) {
     t[2 * i] = _mm512_unpacklo_epi32(r[2 * i], r[2 * i + 1]);
     t[2 * i + 1] = _mm512_unpackhi_epi32(r[2 * i], r[2 * i + 1]);
   }
+#pragma GCC unroll 4
   for (int i = 0; i < 4; ++i) {
     r[4 * i] = _mm512_unpacklo_epi64(t[4 * i], t[4 * i + 2]);
     r[4 * i + 1] = _mm512_unpackhi_epi64(t[4 * i], t[4 * i + 2]);
@@ -88,10 +90,12 @@ inline void transpose16x16_epi32(__m512i* r) {
     r[4 * i + 3] = _mm512_unpackhi_epi64(t[4 * i + 1], t[4 * i + 3]);
   }
   for (int h = 0; h < 2; ++h)
-    for (int i = 0; i < 4; ++i) {
+  #pragma GCC unroll 4
+  for (int i = 0; i < 4; ++i) {
       t[8 * h + i] = _mm512_shuffle_i32x4(r[8 * h + i], r[8 * h + 4 + i], 0x88);
       t[8 * h + 4 + i] = _mm512_shuffle_i32x4(r[8 * h + i], r[8 * h + 4 + i], 0xdd);
     }
+#pragma GCC unroll 8
   for (int i = 0; i < 8; ++i) {
     r[i] = _mm512_shuffle_i32x4(t[i], t[8 + i], 0x88);
     r[8 + i] = _mm512_shuffle_i32x4(t[i], t[8 + i], 0xdd);
@@ -107,11 +111,20 @@ void pack_tile_weights(const int8_t* w, int64_t K, int64_t G, int64_t nc, int nv
     const int8_t* src = w + 16 * v * K;
     for (int64_t k0 = 0; k0 < K; k0 += 64) {
       const __mmask64 mk = mask64(K - k0);
+      // Fully unrolled and branch-free (rows past nc load nothing through a zero mask), so
+      // r[] stays in registers through the transpose.
       __m512i r[16];
-      for (int i = 0; i < 16; ++i) r[i] = i < rows ? _mm512_maskz_loadu_epi8(mk, src + i * K + k0) : _mm512_setzero_si512();
+#pragma GCC unroll 16
+      for (int i = 0; i < 16; ++i) r[i] = _mm512_maskz_loadu_epi8(i < rows ? mk : 0, src + i * K + k0);
       transpose16x16_epi32(r);  // r[j] = group k0/4 + j of the 16 channels
-      const int64_t g0 = k0 / 4, n = G - g0 < 16 ? G - g0 : 16;
-      for (int64_t j = 0; j < n; ++j) _mm512_store_si512(dst + ((g0 + j) * nv + v) * 64, r[j]);
+      const int64_t g0 = k0 / 4;
+      int8_t* d = dst + (g0 * nv + v) * 64;
+      if (G - g0 >= 16) {
+#pragma GCC unroll 16
+        for (int j = 0; j < 16; ++j) _mm512_store_si512(d + j * nv * 64, r[j]);
+      } else {
+        for (int64_t j = 0; j < G - g0; ++j) _mm512_store_si512(d + j * nv * 64, r[j]);
+      }
     }
   }
 }
@@ -127,6 +140,28 @@ struct Out {
   int64_t ldy;
   float out_inv;
   Act act;
+};
+
+// What a tile asks the memory system for before its compute, so that the misses overlap
+// with vpdpbusd work instead of stalling the packing and the epilogue: its share of the
+// next strip's raw weights (into L2; they are repacked after this strip) and, for writing,
+// the output lines its epilogue stores.
+struct Prefetch {
+  const char* next;  // this tile's part of the next strip's weights, or null
+  int64_t bytes;
+
+  // Always inlined: as a call GCC's IPA finds it free of side effects (prefetches do not
+  // count) and deletes it.
+  __attribute__((always_inline)) void issue(int64_t m0, int mr, int64_t n0, int64_t nc, const Out& o) const {
+    for (int64_t i = 0; i < bytes; i += 64) _mm_prefetch(next + i, _MM_HINT_T1);
+    for (int r = 0; r < mr; ++r) {
+      const char* row = o.yq ? reinterpret_cast<const char*>(o.yq + (m0 + r) * o.ldy + n0)
+                             : reinterpret_cast<const char*>(o.y + (m0 + r) * o.ldy + n0);
+      const int64_t len = o.yq ? nc : nc * static_cast<int64_t>(sizeof(float));
+      for (int64_t i = 0; i < len; i += 64) _mm_prefetch(row + i, _MM_HINT_ET0);
+      _mm_prefetch(row + len - 1, _MM_HINT_ET0);
+    }
+  }
 };
 
 // The epilogue of a tile, per vector of 16 channels (channels n0 .. n0 + nc, rows m0 ..
@@ -156,7 +191,8 @@ void store_tile(const __m512i* c, int mr, int nv, int64_t m0, int64_t n0, int64_
 // made GCC keep c in memory and store it every group).
 template <int MR, int NV>
 void tile_s8(const uint8_t* a, int64_t K4, const int8_t* bw, int64_t G, int64_t m0, int64_t n0, int64_t nc,
-             const Out& o) {
+             const Out& o, const Prefetch& pf) {
+  pf.issue(m0, MR, n0, nc, o);
   __m512i c[MR * NV];
 #pragma GCC unroll 24
   for (int i = 0; i < MR * NV; ++i) c[i] = _mm512_setzero_si512();
@@ -179,7 +215,8 @@ void tile_s8(const uint8_t* a, int64_t K4, const int8_t* bw, int64_t G, int64_t 
   store_tile(out, MR, NV, m0, n0, nc, o);
 }
 
-using TileFn = void (*)(const uint8_t*, int64_t, const int8_t*, int64_t, int64_t, int64_t, int64_t, const Out&);
+using TileFn = void (*)(const uint8_t*, int64_t, const int8_t*, int64_t, int64_t, int64_t, int64_t, const Out&,
+                        const Prefetch&);
 
 template <int NV>
 TileFn tile_for_rows(int mr) {
@@ -240,12 +277,21 @@ void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale
         const int64_t nc = ns - t0 < kNT ? ns - t0 : kNT;
         pack_tile_weights(w + (ns0 + t0) * K, K, G, nc, static_cast<int>((nc + 15) / 16), strip + t0 * K4);
       }
+      // The next strip's raw weights, spread over this strip's tiles.
+      const int64_t next_ns = N - ns0 - ns < kNS ? N - ns0 - ns : kNS;
+      const char* next = reinterpret_cast<const char*>(w + (ns0 + ns) * K);
+      const int64_t tiles = (ns + kNT - 1) / kNT * ((mb + kMR - 1) / kMR);
+      const int64_t share = (next_ns * K + tiles - 1) / tiles;
+      int64_t tile = 0;
       for (int64_t t0 = 0; t0 < ns; t0 += kNT) {
         const int64_t nc = ns - t0 < kNT ? ns - t0 : kNT;
         const int nv = static_cast<int>((nc + 15) / 16);
-        for (int64_t m0 = 0; m0 < mb; m0 += kMR) {
+        for (int64_t m0 = 0; m0 < mb; m0 += kMR, ++tile) {
           const int mr = mb - m0 < kMR ? static_cast<int>(mb - m0) : kMR;
-          tile_fn(mr, nv)(rows + m0 * K4, K4, strip + t0 * K4, G, mb0 + m0, ns0 + t0, nc, o);
+          const int64_t from = tile * share < next_ns * K ? tile * share : next_ns * K;
+          const int64_t to = from + share < next_ns * K ? from + share : next_ns * K;
+          const Prefetch pf{next + from, to - from};
+          tile_fn(mr, nv)(rows + m0 * K4, K4, strip + t0 * K4, G, mb0 + m0, ns0 + t0, nc, o, pf);
         }
       }
     }
