@@ -38,10 +38,10 @@ namespace {
 constexpr int kMR = 8;     // input rows per register tile (the broadcasts)
 constexpr int kNV = 3;     // weight vectors (16 output channels each) per register tile
 constexpr int kNT = 16 * kNV;
-constexpr int64_t kMB = 2 * kLinearChunkM;  // input rows quantised per block (a graph task's rows)
-constexpr int64_t kNS = 4 * kNT;            // output channels repacked per weight strip
-// Both fit in the scratch the planner gives every Linear: kMB·K4 + kNS·K4 bytes.
-static_assert(kMB + kNS <= (kLinearChunkM + 16) * static_cast<int64_t>(sizeof(float)),
+constexpr int64_t kMB = 4 * kLinearChunkM;  // input rows quantised per block
+// The block's rows and one column of tile weights fit in the scratch the planner gives
+// every Linear: kMB·K4 + kNT·K4 bytes.
+static_assert(kMB + kNT <= (kLinearChunkM + 16) * static_cast<int64_t>(sizeof(float)),
               "the int8 blocks must fit kern::linear_pack_bytes(K)");
 
 inline __mmask16 mask16(int64_t left) {
@@ -143,17 +143,26 @@ struct Out {
 };
 
 // What a tile asks the memory system for before its compute, so that the misses overlap
-// with vpdpbusd work instead of stalling the packing and the epilogue: its share of the
-// next strip's raw weights (into L2; they are repacked after this strip) and, for writing,
-// the output lines its epilogue stores.
+// with vpdpbusd work instead of stalling the packing and the epilogue (measured: each of
+// them otherwise waits on memory): its share of the next column's raw weights, in the
+// first column the next tile's input rows (quantised just before that tile), and for
+// writing the output lines its own epilogue stores.
 struct Prefetch {
-  const char* next;  // this tile's part of the next strip's weights, or null
-  int64_t bytes;
+  const char* w_next;  // this tile's part of the next column's weights
+  int64_t w_bytes;
+  const float* x_next;  // the next tile's input rows, or null
+  int x_rows;
+  int64_t ldx, K;
 
   // Always inlined: as a call GCC's IPA finds it free of side effects (prefetches do not
   // count) and deletes it.
   __attribute__((always_inline)) void issue(int64_t m0, int mr, int64_t n0, int64_t nc, const Out& o) const {
-    for (int64_t i = 0; i < bytes; i += 64) _mm_prefetch(next + i, _MM_HINT_T1);
+    for (int64_t i = 0; i < w_bytes; i += 64) _mm_prefetch(w_next + i, _MM_HINT_T0);
+    for (int r = 0; r < x_rows; ++r) {
+      const char* row = reinterpret_cast<const char*>(x_next + r * ldx);
+      for (int64_t i = 0; i < K * static_cast<int64_t>(sizeof(float)); i += 64) _mm_prefetch(row + i, _MM_HINT_T0);
+      _mm_prefetch(row + K * static_cast<int64_t>(sizeof(float)) - 1, _MM_HINT_T0);
+    }
     for (int r = 0; r < mr; ++r) {
       const char* row = o.yq ? reinterpret_cast<const char*>(o.yq + (m0 + r) * o.ldy + n0)
                              : reinterpret_cast<const char*>(o.y + (m0 + r) * o.ldy + n0);
@@ -257,42 +266,37 @@ void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8
   }
 }
 
-// Blocks: kMB input rows (quantised once) × strips of kNS channels (repacked once per
-// block), register tiles kMR × kNT inside. Within a strip the tile loop runs rows fastest,
-// so one tile's weights (kNT·K4 bytes) stay in L1 while the block's rows stream past.
+// Blocks of kMB input rows, each quantised once, while the first column of tiles runs
+// (tile by tile, the next tile's rows prefetched); columns of kNT output channels, each
+// repacked once per block (prefetched during the previous column). Within a column the
+// rows run fastest, so its weights (kNT·K4 bytes) stay in L1 while the block streams past.
 void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w, const float* deq,
                const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy, Act act, int8_t* yq,
                float out_inv_scale, void* pack) {
   const int64_t K4 = (K + 3) / 4 * 4, G = K4 / 4;
-  uint8_t* rows = static_cast<uint8_t*>(pack);                // [kMB][K4]
-  int8_t* strip = reinterpret_cast<int8_t*>(rows + kMB * K4);  // [kNS / kNT][G][kNV][16][4], 64-byte aligned
+  uint8_t* rows = static_cast<uint8_t*>(pack);                 // [kMB][K4]
+  int8_t* col = reinterpret_cast<int8_t*>(rows + kMB * K4);    // [G][nv][16][4], 64-byte aligned
   const float inv = 1.0f / in_scale;
   const Out o{deq, wsum, bias, y, yq, ldy, out_inv_scale, act};
   for (int64_t mb0 = 0; mb0 < M; mb0 += kMB) {
     const int64_t mb = M - mb0 < kMB ? M - mb0 : kMB;
-    pack_rows_s8(x + mb0 * ldx, mb, K, K4, ldx, inv, rows);
-    for (int64_t ns0 = 0; ns0 < N; ns0 += kNS) {
-      const int64_t ns = N - ns0 < kNS ? N - ns0 : kNS;
-      for (int64_t t0 = 0; t0 < ns; t0 += kNT) {
-        const int64_t nc = ns - t0 < kNT ? ns - t0 : kNT;
-        pack_tile_weights(w + (ns0 + t0) * K, K, G, nc, static_cast<int>((nc + 15) / 16), strip + t0 * K4);
-      }
-      // The next strip's raw weights, spread over this strip's tiles.
-      const int64_t next_ns = N - ns0 - ns < kNS ? N - ns0 - ns : kNS;
-      const char* next = reinterpret_cast<const char*>(w + (ns0 + ns) * K);
-      const int64_t tiles = (ns + kNT - 1) / kNT * ((mb + kMR - 1) / kMR);
-      const int64_t share = (next_ns * K + tiles - 1) / tiles;
-      int64_t tile = 0;
-      for (int64_t t0 = 0; t0 < ns; t0 += kNT) {
-        const int64_t nc = ns - t0 < kNT ? ns - t0 : kNT;
-        const int nv = static_cast<int>((nc + 15) / 16);
-        for (int64_t m0 = 0; m0 < mb; m0 += kMR, ++tile) {
-          const int mr = mb - m0 < kMR ? static_cast<int>(mb - m0) : kMR;
-          const int64_t from = tile * share < next_ns * K ? tile * share : next_ns * K;
-          const int64_t to = from + share < next_ns * K ? from + share : next_ns * K;
-          const Prefetch pf{next + from, to - from};
-          tile_fn(mr, nv)(rows + m0 * K4, K4, strip + t0 * K4, G, mb0 + m0, ns0 + t0, nc, o, pf);
-        }
+    const int64_t tiles = (mb + kMR - 1) / kMR;
+    for (int64_t n0 = 0; n0 < N; n0 += kNT) {
+      const int64_t nc = N - n0 < kNT ? N - n0 : kNT;
+      const int nv = static_cast<int>((nc + 15) / 16);
+      pack_tile_weights(w + n0 * K, K, G, nc, nv, col);
+      const int64_t next_bytes = (N - n0 - nc < kNT ? N - n0 - nc : kNT) * K;  // the next column's weights
+      const int64_t share = (next_bytes + tiles - 1) / tiles;
+      const char* next = reinterpret_cast<const char*>(w + (n0 + nc) * K);
+      for (int64_t m0 = 0, t = 0; m0 < mb; m0 += kMR, ++t) {
+        const int mr = mb - m0 < kMR ? static_cast<int>(mb - m0) : kMR;
+        const bool first = n0 == 0;
+        if (first) pack_rows_s8(x + (mb0 + m0) * ldx, mr, K, K4, ldx, inv, rows + m0 * K4);
+        const int64_t from = t * share < next_bytes ? t * share : next_bytes;
+        const int64_t to = from + share < next_bytes ? from + share : next_bytes;
+        const int64_t x_rows = first ? (mb - m0 - mr < kMR ? mb - m0 - mr : kMR) : 0;
+        const Prefetch pf{next + from, to - from, x + (mb0 + m0 + mr) * ldx, static_cast<int>(x_rows), ldx, K};
+        tile_fn(mr, nv)(rows + m0 * K4, K4, col, G, mb0 + m0, n0, nc, o, pf);
       }
     }
   }
