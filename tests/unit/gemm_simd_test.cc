@@ -143,6 +143,50 @@ TEST(GemmSimd, LinearS8BitExact) {
       }
 }
 
+// The blocking of the x86 AVX-512 int8 Linear (gemm_s8_avx512.cc): register tiles of 8 rows
+// × 48 channels (every row tail 1..7, channel tails of 1, 2 and 3 vectors, partial vectors),
+// row blocks of 256 (M across one and two block boundaries), the weight repack's 64-byte
+// K steps (K % 64 ≠ 0, K % 4 ≠ 0, K > 1024), no bias, and x / y / yq one element off
+// their alignment. Bit-exact, fp32, ReLU and int8 outputs; nothing written past N.
+TEST(GemmSimd, LinearS8BitExactAcrossTilesAndBlocks) {
+  SplitMix64 r{13};
+  FAST_SETS_OR_SKIP(sets);
+  const Shape shapes[] = {{8, 64, 48},    {9, 65, 49},   {15, 63, 47},  {23, 4, 96},   {1, 1030, 17},
+                          {7, 130, 97},   {255, 36, 16}, {256, 40, 33}, {257, 12, 50}, {300, 68, 144},
+                          {520, 20, 145}, {6, 384, 1536}, {128, 384, 192}};
+  for (const kern::KernelSet* ks : sets)
+    for (const Shape& s : shapes)
+      for (int mode = 0; mode < 3; ++mode) {  // 0: fp32 out, no bias, 1: fp32 + ReLU, 2: int8 out + ReLU
+        const int64_t ldx = s.K + 2, ldy = s.N + 1;
+        auto x = rnd(&r, s.M * ldx + 1, -3.0f, 3.0f), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
+        std::vector<int8_t> w(wf.size());
+        std::vector<float> ws(s.N), deq(s.N);
+        ref::quantize_weight_s8(wf.data(), s.N, s.K, w.data(), ws.data());
+        const float in_scale = 2.0f / 127.0f;
+        for (int64_t n = 0; n < s.N; ++n) deq[n] = in_scale * ws[n];
+        std::vector<int32_t> wsum(s.N);
+        ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
+        std::vector<float> y0(s.M * ldy + 1, 5.0f), y1(s.M * ldy + 1, 5.0f);
+        std::vector<int8_t> q0(s.M * ldy + 1, 9), q1(s.M * ldy + 1, 9);
+        Aligned pack(kern::linear_pack_bytes(s.K));
+        const ref::Act act = mode ? ref::Act::kRelu : ref::Act::kNone;
+        const float* bias = mode ? b.data() : nullptr;
+        int8_t* yq0 = mode == 2 ? q0.data() + 1 : nullptr;
+        int8_t* yq1 = mode == 2 ? q1.data() + 1 : nullptr;
+        ref::linear_s8(x.data() + 1, s.M, s.K, ldx, in_scale, w.data(), deq.data(), bias, s.N, y0.data() + 1, ldy, act,
+                       yq0, 30.0f);
+        ks->linear_s8(x.data() + 1, s.M, s.K, ldx, in_scale, w.data(), deq.data(), wsum.data(), bias, s.N,
+                      y1.data() + 1, ldy, act, yq1, 30.0f, pack.p);
+        ASSERT_EQ(0, std::memcmp(y0.data(), y1.data(), y0.size() * 4))
+            << ks->name << " M" << s.M << " K" << s.K << " N" << s.N << " mode " << mode;
+        ASSERT_EQ(q0, q1) << ks->name << " M" << s.M << " K" << s.K << " N" << s.N;
+        for (int64_t m = 0; m < s.M; ++m) {  // the column past N of every row is untouched
+          ASSERT_EQ(y1[1 + m * ldy + s.N], 5.0f) << ks->name << " wrote past N";
+          ASSERT_EQ(q1[1 + m * ldy + s.N], 9) << ks->name << " wrote past N";
+        }
+      }
+}
+
 TEST(GemmSimd, GemmNnMatchesReference) {
   SplitMix64 r{4};
   FAST_SETS_OR_SKIP(sets);

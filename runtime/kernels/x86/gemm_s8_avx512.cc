@@ -175,7 +175,7 @@ struct Prefetch {
 
 // The epilogue of a tile, per vector of 16 channels (channels n0 .. n0 + nc, rows m0 ..
 // m0 + mr): y = act(fma(float(acc − 128·Σw), deq, bias)), stored as fp32 or requantised.
-void store_tile(const __m512i* c, int mr, int nv, int64_t m0, int64_t n0, int64_t nc, const Out& o) {
+__attribute__((always_inline)) inline void store_tile(const __m512i* c, int mr, int nv, int64_t m0, int64_t n0, int64_t nc, const Out& o) {
   for (int v = 0; v < nv; ++v) {
     const int64_t n = n0 + 16 * v;
     const __mmask16 mk = mask16(nc - 16 * v);
