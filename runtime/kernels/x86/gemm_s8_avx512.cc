@@ -105,8 +105,10 @@ __attribute__((always_inline)) inline void transpose16x16_epi32(__m512i* r) {
 // One register tile's weights, channels n0 .. n0 + nc (nc ≤ kNT), as [G][nv][16][4]: group
 // g of vector v at dst + (g·nv + v)·64, so the tile streams one pointer. Channels past nc
 // and k past K are 0 (they add nothing; their outputs are never stored).
-void pack_tile_weights(const int8_t* w, int64_t K, int64_t G, int64_t nc, int nv, int8_t* dst) {
-  for (int v = 0; v < nv; ++v) {
+// NV a template argument: the 16 store offsets are then constants.
+template <int NV>
+void pack_weights_nv(const int8_t* w, int64_t K, int64_t G, int64_t nc, int8_t* dst) {
+  for (int v = 0; v < NV; ++v) {
     const int64_t rows = nc - 16 * v < 16 ? nc - 16 * v : 16;
     const int8_t* src = w + 16 * v * K;
     for (int64_t k0 = 0; k0 < K; k0 += 64) {
@@ -118,15 +120,21 @@ void pack_tile_weights(const int8_t* w, int64_t K, int64_t G, int64_t nc, int nv
       for (int i = 0; i < 16; ++i) r[i] = _mm512_maskz_loadu_epi8(i < rows ? mk : 0, src + i * K + k0);
       transpose16x16_epi32(r);  // r[j] = group k0/4 + j of the 16 channels
       const int64_t g0 = k0 / 4;
-      int8_t* d = dst + (g0 * nv + v) * 64;
+      int8_t* d = dst + (g0 * NV + v) * 64;
       if (G - g0 >= 16) {
 #pragma GCC unroll 16
-        for (int j = 0; j < 16; ++j) _mm512_store_si512(d + j * nv * 64, r[j]);
+        for (int j = 0; j < 16; ++j) _mm512_store_si512(d + j * NV * 64, r[j]);
       } else {
-        for (int64_t j = 0; j < G - g0; ++j) _mm512_store_si512(d + j * nv * 64, r[j]);
+        for (int64_t j = 0; j < G - g0; ++j) _mm512_store_si512(d + j * NV * 64, r[j]);
       }
     }
   }
+}
+void pack_tile_weights(const int8_t* w, int64_t K, int64_t G, int64_t nc, int nv, int8_t* dst) {
+  static_assert(kNV == 3, "one pack_weights_nv per vector count");
+  if (nv == 3) pack_weights_nv<3>(w, K, G, nc, dst);
+  else if (nv == 2) pack_weights_nv<2>(w, K, G, nc, dst);
+  else pack_weights_nv<1>(w, K, G, nc, dst);
 }
 
 // --- Register tile and epilogue --------------------------------------------------------
