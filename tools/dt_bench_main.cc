@@ -14,6 +14,8 @@
 // --peer-json, the PyTorch times and the speed-up ratios. Any figure above the probe's peak
 // means the probe under-read (a kernel cannot beat the instruction): dt-bench then prints a
 // warning and sets `probe_suspect` in the JSON to the number of such figures.
+#include <time.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -45,6 +47,13 @@ using namespace dtrt;
 namespace {
 
 constexpr int64_t kTile = 64;  // BEV cells per MSDA task, as the tokenizer
+
+// The calling thread's CPU time (it excludes the time the thread waited for a core).
+double thread_cpu_seconds() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
 
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -323,6 +332,10 @@ int main(int argc, char** argv) {
   const int64_t step = 2 * kern::kLinearChunkM;
   std::vector<Aligned> packs;
   for (int t = 0; t < threads; ++t) packs.emplace_back(kern::linear_pack_bytes(K));
+  // On a loaded machine the wall time also counts the time the thread waited for a core;
+  // the probe's best-of-repeats peak does not. The 1-thread GEMM's thread CPU time is
+  // printed next to it (the kernel's own rate).
+  double g1_cpu = 0;
   auto gemm = [&](int nthreads) {
     struct Ctx {
       const kern::KernelSet* k;
@@ -339,15 +352,16 @@ int main(int argc, char** argv) {
                       g->N, kern::Act::kNone, nullptr, 0, (*g->packs)[wk].p);
     };
     const int tasks = static_cast<int>((M + step - 1) / step);
-    std::vector<double> ts;
+    std::vector<double> ts, cpu;
     for (int rep = 0; rep < 6; ++rep) {
-      const double t0 = now_seconds();
+      const double t0 = now_seconds(), c0 = thread_cpu_seconds();
       if (nthreads == 1)
         for (int t = 0; t < tasks; ++t) fn(&c, t, 0);
       else
         pool.run(tasks, fn, &c);
-      if (rep) ts.push_back(now_seconds() - t0);
+      if (rep) ts.push_back(now_seconds() - t0), cpu.push_back(thread_cpu_seconds() - c0);
     }
+    if (nthreads == 1) g1_cpu = 2.0 * M * K * N / median(cpu);
     return 2.0 * M * K * N / median(ts);
   };
   const double g1 = gemm(1), gT = threads > 1 ? gemm(threads) : g1;
@@ -357,6 +371,8 @@ int main(int argc, char** argv) {
               "(%.1f%% of the int8 peak), %.1f GOP/s on %d (%.1f%%)\n",
               static_cast<long long>(M), static_cast<long long>(K), static_cast<long long>(N), g1 / 1e9,
               100 * gemm_frac1, gT / 1e9, threads, 100 * gemm_fracT);
+  std::printf("  1 thread by its thread CPU time (not counting waits for a core): %.1f GOP/s (%.1f%% of the peak)\n",
+              g1_cpu / 1e9, 100 * g1_cpu / 1e9 / roof.probe->ceiling_gops("int8", false));
 
   // --- Tiled deformable attention: one spatial cross-attention sampling pass --------------
   const int64_t Nc = cfg_bev_cells(cfg), C = cfg.c_bev, H = cfg.ca_heads, L = cfg.ca_levels, P = cfg.ca_points,
@@ -465,7 +481,7 @@ int main(int argc, char** argv) {
     j.end_object().field("roofline_peak_gops", probe.ceiling_gops(precision, true));
     j.field("arena_bytes", ht.arena.size()).field("weight_bytes", weight_bytes);
     j.field("model_file_bytes", model.file.size).key("int8_gemm").begin_object().field("m", M).field("k", K).field("n", N);
-    j.field("gops_1t", g1 / 1e9).field("gops", gT / 1e9).field("frac_of_vnni_peak_1t", gemm_frac1);
+    j.field("gops_1t", g1 / 1e9).field("gops_1t_thread_cpu", g1_cpu / 1e9).field("gops", gT / 1e9).field("frac_of_vnni_peak_1t", gemm_frac1);
     j.field("frac_of_vnni_peak", gemm_fracT).end_object().field("msda_ca_pass_s", msda_s);
     if (peer.count("forward_s")) {
       j.key("pytorch").begin_object().field("forward_s", peer["forward_s"]).field("vit_s", peer["vit_s"]);
