@@ -481,7 +481,8 @@ int main(int argc, char** argv) {
     j.end_object().field("roofline_peak_gops", probe.ceiling_gops(precision, true));
     j.field("arena_bytes", ht.arena.size()).field("weight_bytes", weight_bytes);
     j.field("model_file_bytes", model.file.size).key("int8_gemm").begin_object().field("m", M).field("k", K).field("n", N);
-    j.field("gops_1t", g1 / 1e9).field("gops_1t_thread_cpu", g1_cpu / 1e9).field("gops", gT / 1e9).field("frac_of_vnni_peak_1t", gemm_frac1);
+    j.field("gops_1t", g1 / 1e9).field("gops_1t_thread_cpu", g1_cpu / 1e9).field("gops", gT / 1e9);
+    j.field("frac_of_vnni_peak_1t", gemm_frac1);
     j.field("frac_of_vnni_peak", gemm_fracT).end_object().field("msda_ca_pass_s", msda_s);
     if (peer.count("forward_s")) {
       j.key("pytorch").begin_object().field("forward_s", peer["forward_s"]).field("vit_s", peer["vit_s"]);

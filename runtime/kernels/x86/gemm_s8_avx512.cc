@@ -4,9 +4,9 @@
 //
 // Scheme (docs/performance.md, "How the Linear kernels work"): per block of kMB input rows
 // the input is quantised once into u8 rows [kMB][K4] (q + 128, K padded to K4 with q = 0),
-// and per strip of kNS output channels the row-major weights are repacked into the VNNI
-// layout [K4/4][16 channels][4 k] (16-row blocks of 4-byte groups transposed in registers),
-// both in the call's pack scratch. The weights are then the vector operand (lanes = output
+// and per column of kNT = 48 output channels the row-major weights are repacked into the
+// VNNI layout [K4/4][16 channels][4 k] (blocks of 16 rows × 64 k transposed in registers),
+// both in the call's pack scratch; the model's weights stay as the file stores them. The weights are then the vector operand (lanes = output
 // channels) and 4 input bytes of one row the broadcast: a register tile is kMR rows × kNV
 // vectors (8 × 48 channels, 24 accumulators), per group of 4 k 3 weight loads and 8
 // broadcasts from memory for 24 vpdpbusd. Lanes are channels, so the epilogue (subtract
@@ -183,7 +183,8 @@ struct Prefetch {
 
 // The epilogue of a tile, per vector of 16 channels (channels n0 .. n0 + nc, rows m0 ..
 // m0 + mr): y = act(fma(float(acc − 128·Σw), deq, bias)), stored as fp32 or requantised.
-__attribute__((always_inline)) inline void store_tile(const __m512i* c, int mr, int nv, int64_t m0, int64_t n0, int64_t nc, const Out& o) {
+__attribute__((always_inline)) inline void store_tile(const __m512i* c, int mr, int nv, int64_t m0, int64_t n0,
+                                                      int64_t nc, const Out& o) {
   for (int v = 0; v < nv; ++v) {
     const int64_t n = n0 + 16 * v;
     const __mmask16 mk = mask16(nc - 16 * v);
