@@ -310,7 +310,8 @@ void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale
         const int64_t from = t * share < next_bytes ? t * share : next_bytes;
         const int64_t to = from + share < next_bytes ? from + share : next_bytes;
         const int64_t x_rows = first ? (mb - m0 - mr < kMR ? mb - m0 - mr : kMR) : 0;
-        const Prefetch pf{next + from, to - from, x + (mb0 + m0 + mr) * ldx, static_cast<int>(x_rows), ldx, K};
+        const float* x_next = x_rows ? x + (mb0 + m0 + mr) * ldx : nullptr;  // (no pointer past x's end)
+        const Prefetch pf{next + from, to - from, x_next, static_cast<int>(x_rows), ldx, K};
         tile_fn(mr, nv)(rows + m0 * K4, K4, col, G, mb0 + m0, n0, nc, o, pf);
       }
     }
