@@ -111,6 +111,33 @@ __attribute__((always_inline)) inline void transpose16x16_epi32(__m512i* r) {
 // One register tile's weights, channels n0 .. n0 + nc (nc ≤ kNT), as [G][nv][16][4]: group
 // g of vector v at dst + (g·nv + v)·64, so the tile streams one pointer. Channels past nc
 // and k past K are 0 (they add nothing; their outputs are never stored).
+// 16 rows × 64 bytes (K apart) → 16 vectors of [16 channels][4 k], group j at dst + j·NV·64.
+// Vector S(p, b) takes its 128-bit lane a from row 4a + b at byte 16p (one load and three
+// lane inserts from memory, no cross-lane shuffles); the 4×4 in-lane transpose of S(p, 0..3)
+// then gives groups 4p .. 4p + 3: 32 unpacks instead of 64 shuffles.
+template <int NV>
+__attribute__((always_inline)) inline void transpose_unit_loads(const int8_t* src, int64_t K, int8_t* dst) {
+#pragma GCC unroll 4
+  for (int p = 0; p < 4; ++p) {
+    __m512i S[4];
+#pragma GCC unroll 4
+    for (int b = 0; b < 4; ++b) {
+      const int8_t* r0 = src + b * K + 16 * p;
+      __m512i v = _mm512_castsi128_si512(_mm_loadu_si128(reinterpret_cast<const __m128i*>(r0)));
+      v = _mm512_inserti32x4(v, _mm_loadu_si128(reinterpret_cast<const __m128i*>(r0 + 4 * K)), 1);
+      v = _mm512_inserti32x4(v, _mm_loadu_si128(reinterpret_cast<const __m128i*>(r0 + 8 * K)), 2);
+      S[b] = _mm512_inserti32x4(v, _mm_loadu_si128(reinterpret_cast<const __m128i*>(r0 + 12 * K)), 3);
+    }
+    const __m512i t0 = _mm512_unpacklo_epi32(S[0], S[1]), t1 = _mm512_unpackhi_epi32(S[0], S[1]);
+    const __m512i t2 = _mm512_unpacklo_epi32(S[2], S[3]), t3 = _mm512_unpackhi_epi32(S[2], S[3]);
+    int8_t* d = dst + 4 * p * NV * 64;
+    _mm512_store_si512(d, _mm512_unpacklo_epi64(t0, t2));
+    _mm512_store_si512(d + NV * 64, _mm512_unpackhi_epi64(t0, t2));
+    _mm512_store_si512(d + 2 * NV * 64, _mm512_unpacklo_epi64(t1, t3));
+    _mm512_store_si512(d + 3 * NV * 64, _mm512_unpackhi_epi64(t1, t3));
+  }
+}
+
 // NV a template argument: the 16 store offsets are then constants.
 template <int NV>
 void pack_weights_nv(const int8_t* w, int64_t K, int64_t G, int64_t nc, int8_t* dst) {
@@ -118,6 +145,10 @@ void pack_weights_nv(const int8_t* w, int64_t K, int64_t G, int64_t nc, int8_t* 
     const int64_t rows = nc - 16 * v < 16 ? nc - 16 * v : 16;
     const int8_t* src = w + 16 * v * K;
     for (int64_t k0 = 0; k0 < K; k0 += 64) {
+      if (rows == 16 && K - k0 >= 64) {  // a whole unit: the cross-lane half of the transpose in the loads
+        transpose_unit_loads<NV>(src + k0, K, dst + (k0 / 4 * NV + v) * 64);
+        continue;
+      }
       const __mmask64 mk = mask64(K - k0);
       // Fully unrolled and branch-free (rows past nc load nothing through a zero mask), so
       // r[] stays in registers through the transpose.
