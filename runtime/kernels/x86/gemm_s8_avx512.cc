@@ -5,8 +5,9 @@
 // Scheme (docs/performance.md, "How the Linear kernels work"): per block of kMB input rows
 // the input is quantised once into u8 rows [kMB][K4] (q + 128, K padded to K4 with q = 0),
 // and per column of kNT = 48 output channels the row-major weights are repacked into the
-// VNNI layout [K4/4][16 channels][4 k] (blocks of 16 rows × 64 k transposed in registers),
-// both in the call's pack scratch; the model's weights stay as the file stores them. The weights are then the vector operand (lanes = output
+// VNNI layout [K4/4][16 channels][4 k] (units of 16 rows × 64 k: lane loads from the rows
+// and an in-lane 4×4 transpose), both in the call's pack scratch; the model's weights stay
+// as the file stores them. The weights are then the vector operand (lanes = output
 // channels) and 4 input bytes of one row the broadcast: a register tile is kMR rows × kNV
 // vectors (8 × 48 channels, 24 accumulators), per group of 4 k 3 weight loads and 8
 // broadcasts from memory for 24 vpdpbusd. Lanes are channels, so the epilogue (subtract
