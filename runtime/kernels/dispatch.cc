@@ -71,6 +71,7 @@ bool select_kernels(const char* name) {
   return true;
 }
 
+#if defined(__x86_64__)
 namespace {
 // True when the x86-avx512 set (and so the code that measures and runs its tiles) runs here.
 bool have_avx512_set() {
@@ -78,6 +79,7 @@ bool have_avx512_set() {
   return ks != nullptr && (ks->needs & cpu_feature_bits()) == ks->needs;
 }
 }  // namespace
+#endif
 
 const char* bf16_linear_tile() {
 #if defined(__x86_64__)
