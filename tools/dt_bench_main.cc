@@ -1,9 +1,10 @@
-// dt-bench: how fast the tokenizer and its hot kernels run here, against the machine's
-// measured instruction peak and against the PyTorch reference (tools/bench_peer.py, run by
-// tools/bench.sh in the same run). JSON with --json.
-//   dt-bench --model M.dtm [--rig RIG.json] [--threads N] [--warmup N] [--frames N | --seconds S]
-//            [--kernels auto|NAME] [--bf16-tile auto|vdpbf16ps|widen] [--peer-json PEER.json]
-//            [--json OUT.json]
+// dt-bench: how fast the tokenizer (or, with --mode full, the tokenizer, decoder and heads)
+// and its hot kernels run here, against the machine's measured instruction peak and against
+// the PyTorch reference (tools/bench_peer.py, run by tools/bench.sh in the same run). JSON
+// with --json.
+//   dt-bench --model M.dtm [--rig RIG.json] [--mode tokenize|full] [--threads N] [--warmup N]
+//            [--frames N | --seconds S] [--kernels auto|NAME] [--bf16-tile auto|vdpbf16ps|widen]
+//            [--peer-json PEER.json] [--json OUT.json]
 // Prints: the kernel set; the peak probe (tools/bench/peak_probe.h: asm loops of each
 // multiply-add instruction the CPU has, on 1 and on N threads, as instructions per cycle at
 // the clock measured by a dependent add chain, and as GOP/s); per stage and per frame the
@@ -24,6 +25,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -40,6 +42,7 @@
 #include "runtime/kernels/dispatch.h"
 #include "host/host_runtime.h"
 #include "host/thread_pool.h"
+#include "runtime/graph/decoder_weights.h"
 #include "tools/bench/peak_probe.h"
 #include "tools/bench/spread.h"
 
@@ -94,6 +97,46 @@ void node_hook(void* ctx, int node, bool end) {
   Timer* t = static_cast<Timer*>(ctx);
   if (!end) t->start[node] = now_seconds();
   else t->total[node] += now_seconds() - t->start[node];
+}
+
+// Full mode: the decoder's nodes are timed by the same hook, and its multiply-adds counted
+// from what it really runs: every Linear/conv call reports its rows through the decoder's
+// observer (rows × in × out, `out` looked up by weight name), counted in the first frame
+// only; the masked attention's are 2 × D per allowed (query, key) pair of the tile schedule.
+struct DecoderCount {
+  std::map<const char*, int64_t> out_of;  // weight name (the pointer the observer passes) → rows of W
+  std::vector<double> node_macs;
+  int node = -1;
+  bool counting = true;
+  Timer* timer = nullptr;
+  std::mutex mu;  // the decoder's workers report at the same time
+};
+void decoder_node_hook(void* ctx, int node, bool end) {
+  DecoderCount* c = static_cast<DecoderCount*>(ctx);
+  c->node = end ? -1 : node;
+  node_hook(c->timer, node, end);
+}
+void decoder_observer(void* ctx, const char* weight, const float*, int64_t rows, int64_t cols, int64_t) {
+  DecoderCount* c = static_cast<DecoderCount*>(ctx);
+  if (!c->counting || c->node < 0) return;
+  const auto it = c->out_of.find(weight);
+  std::lock_guard<std::mutex> lock(c->mu);
+  if (it != c->out_of.end()) c->node_macs[c->node] += static_cast<double>(rows) * cols * it->second;
+}
+// Multiply-adds of one masked attention over all heads: hd per allowed pair, twice (Q·Kᵀ, P·V).
+double masked_attention_macs(const Decoder& dec, int64_t D) {
+  const ref::MaskTiles t = dec.tiles().mask_tiles();
+  double pairs = 0;
+  for (int32_t qt = 0; qt < t.n_qt; ++qt)
+    for (int32_t kt = 0; kt < t.n_kt; ++kt)
+      if (t.summary[static_cast<int64_t>(qt) * t.n_kt + kt] != ref::kTileNone)
+        pairs += double(t.q_start[qt + 1] - t.q_start[qt]) * (t.k_start[kt + 1] - t.k_start[kt]);
+  return 2.0 * pairs * D;
+}
+// The decoder's stage names: its node kinds, the graph's own ones prefixed ("decoder_block").
+std::string decoder_stage(const Decoder& dec, int i) {
+  const std::string k = dec.node_kind(i);
+  return k.find("_head") != std::string::npos ? k : "decoder_" + k;
 }
 
 // The PyTorch peer's figures (tools/bench_peer.py's JSON); empty when it cannot be read.
@@ -198,12 +241,16 @@ struct StageFigures {
 }  // namespace
 
 int main(int argc, char** argv) {
-  Cli cli("dt-bench", "How fast the tokenizer and its hot kernels run here, against the measured instruction peak.");
+  Cli cli("dt-bench", "How fast the tokenizer (--mode full: and the decoder and heads) and its hot kernels run here, "
+                      "against the measured instruction peak.");
   std::string model_path, rig_path = default_rig_path(), json_path, peer_path, kernels = "auto", bf16_tile = "auto";
+  std::string mode_name = "tokenize";
   int threads = 2, frames = 3, warmup = 1;
   double seconds = 0;
   cli.model(&model_path).required();
   cli.rig(&rig_path);
+  cli.choice("--mode", &mode_name, {"tokenize", "full"},
+             "full: time the decoder and heads too (per-stage rows; the model needs the decoder's tensors)");
   cli.threads(&threads);
   cli.number("--warmup", &warmup, 0, 100000, "untimed frames first (caches, page faults, the pool's threads)");
   const CliOpt o_frames = cli.number("--frames", &frames, 1, 100000, "timed frames");
@@ -216,6 +263,8 @@ int main(int argc, char** argv) {
   cli.input_file("--peer-json", &peer_path, "PEER.json", "the PyTorch reference's times (tools/bench_peer.py)");
   cli.json(&json_path);
   if (const int rc = cli.parse(argc, argv); rc != kCliContinue) return rc;
+  RunMode mode = RunMode::kTokenize;
+  parse_run_mode(mode_name.c_str(), &mode);  // the choice above admits only the two names
   if (!kern::select_kernels(kernels.c_str())) {
     std::fprintf(stderr, "dt-bench: kernel set '%s' not available here\n", kernels.c_str());
     return 2;
@@ -238,20 +287,30 @@ int main(int argc, char** argv) {
   const kern::KernelSet& ks = kern::kernels();
   const std::string precision = model_precision(model.file);
   const char* tile = &ks == kern::avx512_kernels() ? kern::bf16_linear_tile() : "";  // only that set has two
-  std::printf("dt-bench: %s (%s preset, %s), %d thread(s), kernels %s%s%s, cpu: %s\n", model_path.c_str(),
-              cfg.preset, precision.c_str(), threads, ks.name, *tile ? ", bf16 tile " : "", tile, kern::cpu_features());
+  std::printf("dt-bench: %s (%s preset, %s), %s mode, %d thread(s), kernels %s%s%s, cpu: %s\n", model_path.c_str(),
+              cfg.preset, precision.c_str(), mode_name.c_str(), threads, ks.name, *tile ? ", bf16 tile " : "", tile,
+              kern::cpu_features());
 
   const bench::PeakProbe probe = bench::measure_peaks(threads);
   print_probe(probe);
   Roofline roof{&probe, {}};
 
-  // --- The tokenizer, per stage ----------------------------------------------------------
-  Timer timer;
+  // --- The tokenizer (and in full mode the decoder and heads), per stage ------------------
+  Timer timer, dec_timer;
+  DecoderCount dec_count;
+  dec_count.timer = &dec_timer;
   PipelineOptions opts;
+  opts.mode = mode;
   opts.parallel = pool.parallel();
   opts.kernels = kernels.c_str();
   opts.tokenizer.node_hook = &node_hook;
   opts.tokenizer.node_hook_ctx = &timer;
+  if (mode == RunMode::kFull) {
+    opts.decoder.node_hook = &decoder_node_hook;
+    opts.decoder.node_hook_ctx = &dec_count;
+    opts.decoder.observer = &decoder_observer;
+    opts.decoder.observer_ctx = &dec_count;
+  }
   HostPipeline ht;
   if (!(s = make_pipeline(model.file, rig, opts, &ht)).ok()) {
     std::fprintf(stderr, "dt-bench: %s\n", s.message);
@@ -259,14 +318,27 @@ int main(int argc, char** argv) {
   }
   Pipeline& pipe = *ht.pipe;
   const Tokenizer& tok = pipe.tokenizer();
+  const Decoder& dec = pipe.decoder();
+  const bool full = mode == RunMode::kFull;
+  const int dec_nodes = full ? dec.node_count() : 0;
   timer.start.assign(tok.node_count(), 0);
+  dec_timer.start.assign(dec_nodes, 0);
+  dec_count.node_macs.assign(dec_nodes, 0.0);
+  if (full) {
+    DecoderWeights w = dec.weights();  // a copy: collect_decoder_linears hands out pointers into it
+    LinearW* lins[kMaxDecBlocks * 4 + 160];
+    const int n = collect_decoder_linears(&w, cfg, lins, static_cast<int>(sizeof lins / sizeof lins[0]));
+    for (int i = 0; i < n; ++i) dec_count.out_of[lins[i]->name] = lins[i]->out;
+  }
   std::vector<float> img(pipe.input().numel());
   render_synthetic_frames(rig, cfg.img_h, cfg.img_w, 1, img.data());
   std::vector<double> frame_s;
-  std::vector<std::vector<double>> node_s;
+  std::vector<std::vector<double>> node_s, dec_node_s;
   double timed_start = 0;
   for (int f = 0;; ++f) {
     timer.total.assign(tok.node_count(), 0);
+    dec_timer.total.assign(dec_nodes, 0);
+    dec_count.counting = f == 0;
     std::memcpy(pipe.input().data, img.data(), img.size() * 4);
     const double t0 = now_seconds();
     if (f == warmup) timed_start = t0;
@@ -277,6 +349,7 @@ int main(int argc, char** argv) {
     if (f < warmup) continue;
     frame_s.push_back(now_seconds() - t0);
     node_s.push_back(timer.total);
+    dec_node_s.push_back(dec_timer.total);
     const bool done = o_seconds.given() ? now_seconds() - timed_start >= seconds || frame_s.size() >= 100000
                                         : static_cast<int>(frame_s.size()) >= frames;
     if (done) break;
@@ -298,6 +371,23 @@ int main(int argc, char** argv) {
     for (size_t f = 0; f < node_s.size(); ++f) kind_frame_s[k][f] += node_s[f][i];
     kind_macs[k] += node_macs(tok, i, pairs);
   }
+  // The frame in three parts (full mode): tokenize, the decoder blocks, the heads.
+  const char* const kParts[3] = {"tokenize", "decoder", "heads"};
+  std::vector<std::vector<double>> part_s(3, std::vector<double>(node_s.size(), 0.0));
+  double part_macs[3] = {0, 0, 0};
+  for (size_t f = 0; f < node_s.size(); ++f)
+    for (double t : node_s[f]) part_s[0][f] += t;
+  for (auto& kv : kind_macs) part_macs[0] += kv.second;
+  const double attn_macs = full ? masked_attention_macs(dec, cfg.dec_dim) : 0.0;
+  for (int i = 0; i < dec_nodes; ++i) {
+    const std::string k = decoder_stage(dec, i);
+    const int part = k.find("_head") != std::string::npos ? 2 : 1;
+    if (!kind_frame_s.count(k)) kinds.push_back(k), kind_frame_s[k].assign(dec_node_s.size(), 0.0);
+    for (size_t f = 0; f < dec_node_s.size(); ++f) kind_frame_s[k][f] += dec_node_s[f][i], part_s[part][f] += dec_node_s[f][i];
+    const double macs = dec_count.node_macs[i] + (k == "decoder_block" ? attn_macs : 0.0);
+    kind_macs[k] += macs;
+    part_macs[part] += macs;
+  }
   double total_macs = 0;
   for (auto& kv : kind_macs) total_macs += kv.second;
   auto figures = [&](const std::string& what, const std::vector<double>& times, double macs) {
@@ -309,6 +399,8 @@ int main(int argc, char** argv) {
   };
   std::map<std::string, StageFigures> stage;
   for (const std::string& k : kinds) stage[k] = figures("stage " + k, kind_frame_s[k], kind_macs[k]);
+  StageFigures part[3];
+  for (int p = 0; p < 3; ++p) part[p] = figures(std::string("part ") + kParts[p], part_s[p], part_macs[p]);
   const StageFigures frame_fig = figures("frame", frame_s, total_macs);
   const double frame = frame_fig.time.median;
   size_t weight_bytes = 0;
@@ -316,17 +408,21 @@ int main(int argc, char** argv) {
   std::printf("\nper stage, %zu timed frame(s) after %d warm-up, %d thread(s); ms; roofline = GOP/s at the median "
               "÷ the %s peak at %d thread(s), %.1f GOP/s:\n",
               frame_s.size(), warmup, threads, precision.c_str(), threads, probe.ceiling_gops(precision, true));
-  std::printf("  %-14s %9s %9s %9s %9s %9s %7s %9s %9s\n", "stage", "min", "median", "p90", "p99", "max", "share",
+  std::printf("  %-18s %9s %9s %9s %9s %9s %7s %9s %9s\n", "stage", "min", "median", "p90", "p99", "max", "share",
               "GOP/s", "roofline");
   auto print_row = [&](const std::string& name, const StageFigures& f) {
-    std::printf("  %-14s %9.1f %9.1f %9.1f %9.1f %9.1f %6.1f%% %9.1f %8.1f%%\n", name.c_str(), f.time.min * 1e3,
+    std::printf("  %-18s %9.1f %9.1f %9.1f %9.1f %9.1f %6.1f%% %9.1f %8.1f%%\n", name.c_str(), f.time.min * 1e3,
                 f.time.median * 1e3, f.time.p90 * 1e3, f.time.p99 * 1e3, f.time.max * 1e3,
                 frame > 0 ? 100 * f.time.median / frame : 0.0, f.gops, 100 * f.roofline);
   };
   for (const std::string& k : kinds) print_row(k, stage[k]);
+  if (full)
+    for (int p = 0; p < 3; ++p) print_row(std::string("= ") + kParts[p], part[p]);
   print_row("frame", frame_fig);
-  std::printf("arena %zu bytes (planned %zu, persistent %zu), weights %zu bytes (file %zu)\n", ht.arena.size(),
-              tok.summary().planned_bytes, tok.summary().persistent_bytes, weight_bytes, model.file.size);
+  const PipelineSummary& ps = pipe.summary();
+  std::printf("arena %zu bytes (%s mode; planned %zu, persistent %zu + %zu), weights %zu bytes (file %zu)\n",
+              ht.arena.size(), mode_name.c_str(), ps.planned, ps.tokenizer_persistent, ps.decoder_persistent,
+              weight_bytes, model.file.size);
 
   // --- The largest int8 GEMM: ViT fc1, M = n_cams·Np, K = d, N = mlp ---------------------
   const int64_t M = static_cast<int64_t>(cfg.n_cams) * cfg_np(cfg), K = cfg.vit_dim, N = cfg.vit_mlp;
@@ -474,7 +570,7 @@ int main(int argc, char** argv) {
     JsonWriter j;
     j.begin_object().field("model", model_path).field("preset", cfg.preset).field("threads", threads);
     j.field("kernels", ks.name).field("bf16_tile", tile).field("cpu", kern::cpu_features());
-    j.field("precision", precision);
+    j.field("precision", precision).field("mode", mode_name);
     j.field("warmup", warmup).field("frames", frame_s.size());
     write_peak_json(probe, &j);
     j.field("probe_suspect", roof.suspect.size()).key("probe_suspect_figures").begin_array();
@@ -487,7 +583,17 @@ int main(int argc, char** argv) {
       write_spread_json(stage[k].time, &j);
       j.field("roofline", stage[k].roofline).end_object();
     }
-    j.end_object().field("roofline_peak_gops", probe.ceiling_gops(precision, true));
+    j.end_object();
+    if (full) {  // the frame in parts: tokenize, the decoder blocks (embed and final norm included), the heads
+      j.key("parts").begin_object();
+      for (int p = 0; p < 3; ++p) {
+        j.key(kParts[p]).begin_object().field("s", part[p].time.median).field("gops", part[p].gops);
+        write_spread_json(part[p].time, &j);
+        j.field("roofline", part[p].roofline).end_object();
+      }
+      j.end_object();
+    }
+    j.field("roofline_peak_gops", probe.ceiling_gops(precision, true));
     j.field("arena_bytes", ht.arena.size()).field("weight_bytes", weight_bytes);
     j.field("model_file_bytes", model.file.size).key("int8_gemm").begin_object().field("m", M).field("k", K).field("n", N);
     j.field("gops_1t", g1 / 1e9).field("gops_1t_thread_cpu", g1_cpu / 1e9).field("gops", gT / 1e9);

@@ -11,7 +11,11 @@ and the relations every run must keep:
 - every roofline fraction of a figure that does work is in (0, 1] unless probe_suspect is
   set (then the figures above the peak are reported, not failed: the probe under-read on a
   loaded machine), and a fraction above 1 always sets probe_suspect;
-- --seconds times at least one frame.
+- --seconds times at least one frame;
+- `mode` is "tokenize" by default; --mode full (on the first model, which must hold the
+  decoder's tensors: tiny, one frame) adds per-stage rows for the decoder blocks and every
+  head, each doing work (GOP/s > 0) with its spread, and `parts` (tokenize, decoder, heads)
+  whose medians add up to about the frame.
 
   tests/cli/test_bench_json.py BUILD_DIR MODEL.dtm [MODEL.dtm ...]"""
 import json, os, subprocess, sys, tempfile
@@ -72,6 +76,7 @@ with tempfile.TemporaryDirectory() as work:
         check(f"{name}: the keys scripts read", old_keys_ok(d))
         check(f"{name}: the peak probe's figures", probe_ok(d), json.dumps(d["peak"])[:300])
         check(f"{name}: one timed frame, no warm-up", d.get("frames") == 1 and d.get("warmup") == 0)
+        check(f"{name}: tokenize mode by default", d.get("mode") == "tokenize" and "parts" not in d)
         stages_ok = all(spread_ok(s) and s["s"] == s["median_s"] for s in d["stages"].values())
         check(f"{name}: min <= median <= p90 <= p99 <= max, per stage and frame",
               stages_ok and spread_ok(d["frame"]) and d["frame_s"] == d["frame"]["median_s"])
@@ -84,6 +89,26 @@ with tempfile.TemporaryDirectory() as work:
                   "machine can slow the probe more than the kernel)")
         bad = [(n, f) for n, f in fractions(d) if not 0 < f <= 1 and not (suspect and f > 1)]
         check(f"{name}: roofline fractions in (0, 1]", not bad, str(bad))
+    name = os.path.basename(MODELS[0])
+    rc, d, err = bench(MODELS[0], f"{work}/f.json", "--mode", "full", "--frames", "1", "--warmup", "0")
+    check(f"{name}: dt-bench --mode full writes its JSON", rc == 0 and d is not None, f"exit {rc}: {err.strip()[-300:]}")
+    if rc == 0 and d is not None:
+        want = ["decoder_block", "occ_head", "rgb_head", "depth_head", "sem_head"]
+        st = d["stages"]
+        check(f"{name}: full mode, the keys scripts read", old_keys_ok(d) and d.get("mode") == "full")
+        check(f"{name}: full mode has the tokenizer's stages and the decoder's and heads' rows, doing work",
+              "vit_block" in st and all(k in st and st[k]["gops"] > 0 and spread_ok(st[k]) for k in want),
+              str(sorted(st)))
+        parts = d.get("parts", {})
+        total = sum(parts[p]["s"] for p in ("tokenize", "decoder", "heads")) if len(parts) == 3 else 0
+        check(f"{name}: full mode parts tokenize + decoder + heads ≈ the frame",
+              len(parts) == 3 and all(spread_ok(p) for p in parts.values()) and 0.8 * d["frame_s"] <= total <= d["frame_s"],
+              f"{total} vs {d['frame_s']}")
+        check(f"{name}: full mode counts more work than tokenize mode alone",
+              d["frame_gops"] * d["frame_s"] > sum(s["gops"] * s["s"] for k, s in st.items() if k not in want))
+        suspect = d.get("probe_suspect")
+        bad = [(n, f) for n, f in fractions(d) if not 0 < f <= 1 and not (suspect and f > 1)]
+        check(f"{name}: full mode roofline fractions in (0, 1]", not bad, str(bad))
     rc, d, err = bench(MODELS[0], f"{work}/s.json", "--seconds", "0.001", "--warmup", "0")
     check("--seconds 0.001 times at least one frame", rc == 0 and d is not None and d["frames"] >= 1,
           f"exit {rc}: {err.strip()[-300:]}")
