@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <type_traits>
 
 #include "runtime/geometry/view_geometry.h"
 #include "runtime/graph/decoder_attention.h"
@@ -18,6 +19,13 @@ namespace {
 constexpr int64_t kRows = 64;  // row chunk of the LayerNorm / Linear / MLP passes: bounds their scratch
 constexpr float kLnEps = 1e-5f;
 const int64_t kHeadCh[3] = {3, 1, kSemClasses};  // rgb, depth, sem
+
+int32_t chunks(int64_t n, int64_t step) { return static_cast<int32_t>((n + step - 1) / step); }
+
+template <class F>
+void task_trampoline(void* arg, int task, int worker) {
+  (*static_cast<F*>(arg))(task, worker);
+}
 
 // Rows and the largest inner size over the decoder's quantisable Linears (plan()).
 struct LinearSizes {
@@ -47,6 +55,18 @@ const char* Decoder::node_kind(int i) const {
     case Op::kViewHead: return nodes_[i].index == 0 ? "rgb_head" : nodes_[i].index == 1 ? "depth_head" : "sem_head";
   }
   return "?";
+}
+
+template <class F>
+void Decoder::parallel(int n_tasks, F&& fn) const {
+  using Fn = typename std::remove_reference<F>::type;
+  run_parallel(opts_.parallel, n_tasks, &task_trampoline<Fn>, &fn);
+}
+
+HeadCtx Decoder::head_ctx(int worker) const {
+  HeadCtx c = ctx_;
+  c.pack = pack_ + static_cast<size_t>(worker) * pack_stride_;
+  return c;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -83,12 +103,18 @@ Status Decoder::build_graph() {
 
   int x = mem_.add("decoder.embed", T, D);
   add_node(Op::kEmbed, in_scene_, x, 0, 0);
-  // The attention's scratch (decoder_attention.h), 64-byte aligned inside the node's scratch.
-  const size_t attn = masked_attention_gemm_scratch_bytes(opts_.attn_tile, opts_.attn_tile, T, hd) / sizeof(float) + 16;
+  // A block's scratch: qkv [T][3D] and the attention output [T][D], shared; then per worker
+  // its LayerNorm / MLP rows and the attention's scratch (decoder_attention.h), 64-byte
+  // aligned (block_worker_scratch).
+  const int64_t attn = static_cast<int64_t>(masked_attention_gemm_scratch_bytes(opts_.attn_tile, opts_.attn_tile, T, hd) /
+                                            sizeof(float)) + 16;
+  block_worker_floats_ = aligned_floats(kRows * (2 * D + mlp) + attn);
+  const int64_t nw = workers();
   for (uint32_t i = 0; i < c.dec_blocks; ++i) {
     std::snprintf(name, sizeof name, "decoder.block%u", i);
     const int y = mem_.add(name, T, D);
-    add_node(Op::kBlock, x, y, static_cast<size_t>(T * 4 * D + kRows * (2 * D + mlp)) + attn, static_cast<int>(i));
+    add_node(Op::kBlock, x, y, static_cast<size_t>(aligned_floats(T * 4 * D) + nw * block_worker_floats_),
+             static_cast<int>(i));
     x = y;
   }
   outputs_[kOutCls] = mem_.add(kOutputNames[kOutCls], 1, D);
@@ -112,8 +138,9 @@ Status Decoder::build_graph() {
   for (int h = 0; h < 3; ++h) {
     view_plan_[h] = plan_view_decoder(c, kHeadCh[h]);
     // The depth head also holds its adaptor's tokens z [Np][D] and the adaptor's scratch.
+    // One camera's scratch per worker: the cameras run in parallel.
     const int64_t extra = h == 1 ? aligned_floats(np_ * D) + depth_adaptor_floats(c) : 0;
-    add_node(Op::kViewHead, outputs_[kOutView], head_out[h], static_cast<size_t>(view_plan_[h].total + extra), h);
+    add_node(Op::kViewHead, outputs_[kOutView], head_out[h], static_cast<size_t>(nw * aligned_floats(view_plan_[h].total + extra)), h);
     if (h == 1 && n_nodes_ > 0) nodes_[n_nodes_ - 1].out[1] = static_cast<int16_t>(outputs_[kOutDepthAffine]);
   }
   for (int o = 0; o < kNumOutputs; ++o) mem_.keep(outputs_[o]);
@@ -138,7 +165,7 @@ size_t Decoder::persistent_layout(size_t* off) const {
       static_cast<size_t>(occ_axes_floats(c)) * sizeof(float),  // occupancy resampling taps
       static_cast<size_t>(linear_rows_) * sizeof(float),     // int8 deq
       static_cast<size_t>(linear_rows_) * sizeof(int32_t),   // int8 wsum
-      kern::linear_pack_bytes(linear_k_max_),                // Linear pack scratch (largest K)
+      static_cast<size_t>(workers()) * align_up(kern::linear_pack_bytes(linear_k_max_)),  // Linear pack scratch (largest K), per worker
   };
   size_t total = 0;
   for (size_t i = 0; i < sizeof sizes / sizeof sizes[0]; ++i) {
@@ -264,6 +291,7 @@ Status Decoder::init_common(const Rig& rig, uint8_t* p) {
   quant_deq_ = reinterpret_cast<float*>(p + off[7]);
   quant_wsum_ = reinterpret_cast<int32_t*>(p + off[8]);
   pack_ = p + off[9];
+  pack_stride_ = align_up(kern::linear_pack_bytes(linear_k_max_));
   ctx_.ks = ks_;
   ctx_.pack = pack_;
   ctx_.observer = opts_.observer;
@@ -360,41 +388,56 @@ void Decoder::exec_embed(const Node& n) {
   std::memcpy(x + (1 + kSceneTokens) * D, view_init_, static_cast<size_t>(nv_) * D * sizeof(float));
 }
 
+Decoder::BlockWorkerScratch Decoder::block_worker_scratch(float* scratch, int worker) const {
+  const int64_t T = seq_, D = cfg_.dec_dim, mlp = 4 * D;
+  BlockWorkerScratch w{};
+  w.ln = scratch + aligned_floats(T * 4 * D) + worker * block_worker_floats_;  // [kRows][D]
+  w.hid = w.ln + kRows * D;                                                      // [kRows][mlp]
+  w.tmp = w.hid + kRows * mlp;                                                   // [kRows][D]
+  float* attn = w.tmp + kRows * D;  // the masked attention's scratch, aligned up to 64 bytes
+  attn += (16 - reinterpret_cast<uintptr_t>(attn) / sizeof(float) % 16) % 16;
+  w.attn = attn;
+  return w;
+}
+
 // Pre-norm ViT block over the whole sequence; the attention is the tiled masked kernel.
+// Row chunks of kRows tokens and the heads are the tasks; a task writes only its own rows
+// (or its head's columns of the attention output), so the result does not depend on how
+// many workers there are.
 void Decoder::exec_block(const Node& n) {
   const VitBlockW& bw = w_.blocks[n.index];
   const int64_t T = seq_, D = cfg_.dec_dim, heads = cfg_.dec_heads, hd = D / heads, mlp = 4 * D;
   const float* x = f(n.in);
   float* y = f(n.out[0]);
-  float* qkv = f(n.scratch);        // [T][3D]
-  float* ao = qkv + T * 3 * D;      // [T][D]
-  float* ln = ao + T * D;           // [kRows][D]
-  float* hid = ln + kRows * D;      // [kRows][mlp]
-  float* tmp = hid + kRows * mlp;   // [kRows][D]
-  float* attn = tmp + kRows * D;    // masked-attention scratch (aligned up to 64 bytes below)
-  attn += (16 - reinterpret_cast<uintptr_t>(attn) / sizeof(float) % 16) % 16;
-  for (int64_t r = 0; r < T; r += kRows) {
-    const int64_t m = T - r < kRows ? T - r : kRows;
-    ref::layernorm_f32(x + r * D, m, D, bw.norm1.g, bw.norm1.b, kLnEps, ln);
-    ctx_.linear(bw.qkv, ln, m, D, qkv + r * 3 * D, 3 * D);
-  }
+  float* scratch = f(n.scratch);
+  float* qkv = scratch;         // [T][3D]
+  float* ao = qkv + T * 3 * D;  // [T][D]
+  const int32_t n_chunks = chunks(T, kRows);
+  parallel(n_chunks, [&](int t, int wk) {
+    const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;
+    const BlockWorkerScratch w = block_worker_scratch(scratch, wk);
+    ref::layernorm_f32(x + r * D, m, D, bw.norm1.g, bw.norm1.b, kLnEps, w.ln);
+    head_ctx(wk).linear(bw.qkv, w.ln, m, D, qkv + r * 3 * D, 3 * D);
+  });
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
   const ref::MaskTiles tiles = tiles_.mask_tiles();
-  for (int64_t h = 0; h < heads; ++h) {
+  parallel(static_cast<int>(heads), [&](int h, int wk) {
     const float* base = qkv + h * hd;
     masked_attention_gemm_f32(*ks_, base, 3 * D, base + D, 3 * D, base + 2 * D, 3 * D, hd, scale, tiles, 0, tiles.n_qt,
-                              attn, ao + h * hd, D);
-  }
-  ctx_.linear(bw.proj, ao, T, D, y, D);
-  ref::add_f32(y, x, y, T * D);
-  for (int64_t r = 0; r < T; r += kRows) {
-    const int64_t m = T - r < kRows ? T - r : kRows;
-    ref::layernorm_f32(y + r * D, m, D, bw.norm2.g, bw.norm2.b, kLnEps, ln);
-    ctx_.linear(bw.fc1, ln, m, D, hid, mlp);
-    ks_->gelu_f32(hid, m * mlp);
-    ctx_.linear(bw.fc2, hid, m, mlp, tmp, D);
-    ref::add_f32(y + r * D, tmp, y + r * D, m * D);
-  }
+                              block_worker_scratch(scratch, wk).attn, ao + h * hd, D);
+  });
+  parallel(n_chunks, [&](int t, int wk) {
+    const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;
+    const BlockWorkerScratch w = block_worker_scratch(scratch, wk);
+    const HeadCtx ctx = head_ctx(wk);
+    ctx.linear(bw.proj, ao + r * D, m, D, y + r * D, D);
+    ref::add_f32(y + r * D, x + r * D, y + r * D, m * D);
+    ref::layernorm_f32(y + r * D, m, D, bw.norm2.g, bw.norm2.b, kLnEps, w.ln);
+    ctx.linear(bw.fc1, w.ln, m, D, w.hid, mlp);
+    ks_->gelu_f32(w.hid, m * mlp);
+    ctx.linear(bw.fc2, w.hid, m, mlp, w.tmp, D);
+    ref::add_f32(y + r * D, w.tmp, y + r * D, m * D);
+  });
 }
 
 // Final LayerNorm; the scene rows go back to raster order.
@@ -417,28 +460,32 @@ void Decoder::exec_occ_head(const Node& n) {
 }
 
 // View head n.index (0 rgb, 1 depth, 2 sem), camera by camera (runtime/graph/heads_view.cc);
-// depth runs its adaptor first and ends with a_c · softplus(pred) + b_c.
+// depth runs its adaptor first and ends with a_c · softplus(pred) + b_c. The cameras are the
+// tasks, each in its worker's slice of the node's scratch.
 void Decoder::exec_view_head(const Node& n) {
   const ModelConfig& c = cfg_;
   const int64_t D = c.dec_dim, HW = int64_t{c.img_h} * c.img_w, ch = kHeadCh[n.index];
   const ViewDecoderW& vw = n.index == 0 ? w_.rgb : n.index == 1 ? w_.depth : w_.sem;
   const ViewDecoderPlan& plan = view_plan_[n.index];
-  float* scratch = f(n.scratch);
-  float* z = scratch + plan.total;                       // depth: [Np][D] adapted tokens
-  float* adaptor = z + aligned_floats(np_ * D);          // depth: the adaptor's scratch
-  for (uint32_t cam = 0; cam < c.n_cams; ++cam) {
+  const int64_t extra = n.index == 1 ? aligned_floats(np_ * D) + depth_adaptor_floats(c) : 0;
+  const int64_t per_worker = aligned_floats(plan.total + extra);
+  parallel(static_cast<int>(c.n_cams), [&](int cam, int wk) {
+    const HeadCtx ctx = head_ctx(wk);
+    float* scratch = f(n.scratch) + wk * per_worker;
+    float* z = scratch + plan.total;               // depth: [Np][D] adapted tokens
+    float* adaptor = z + aligned_floats(np_ * D);  // depth: the adaptor's scratch
     const float* v = f(n.in) + static_cast<int64_t>(cam) * np_ * D;
     float* out = f(n.out[0]) + static_cast<int64_t>(cam) * HW * ch;
     if (n.index != 1) {
-      run_view_decoder(ctx_, c, vw, plan, v, ch, scratch, out);
-      continue;
+      run_view_decoder(ctx, c, vw, plan, v, ch, scratch, out);
+      return;
     }
     float* ab = f(n.out[1]) + 2 * cam;
-    run_depth_adaptor(ctx_, c, w_.depth_adaptor, v, z, ab, adaptor);
-    run_view_decoder(ctx_, c, vw, plan, z, ch, scratch, out);
+    run_depth_adaptor(ctx, c, w_.depth_adaptor, v, z, ab, adaptor);
+    run_view_decoder(ctx, c, vw, plan, z, ch, scratch, out);
     heads::softplus_f32(out, HW);
     for (int64_t i = 0; i < HW; ++i) out[i] = ab[0] * out[i] + ab[1];
-  }
+  });
 }
 
 }  // namespace dtrt

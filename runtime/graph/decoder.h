@@ -23,6 +23,7 @@
 #include "runtime/core/arena.h"
 #include "runtime/core/config.h"
 #include "runtime/core/model_file.h"
+#include "runtime/core/parallel.h"
 #include "runtime/core/tensor.h"
 #include "runtime/geometry/rig.h"
 #include "runtime/graph/decoder_tiles.h"
@@ -35,6 +36,12 @@ namespace dtrt {
 
 struct DecoderOptions {
   int32_t attn_tile = 64;  // tokens per attention tile (queries and keys), 1 … 1024
+  // Worker threads, as TokenizerOptions::parallel (the Pipeline passes its own). Null: the
+  // calling thread. The blocks split their row chunks and their heads over the workers, the
+  // view heads their cameras; every task owns its output rows, so a pooled run is
+  // bit-identical to a single-threaded one. The arena grows by one set of per-worker scratch
+  // (block rows and attention, one camera of a view head, a Linear pack buffer) per worker.
+  const Parallel* parallel = nullptr;
   // Kernel set for the Linears ("auto", "scalar", "avx2", …; runtime/kernels/dispatch.h);
   // null: the one already active. It runs every Linear and conv (in the weight's stored
   // precision: f32, bf16, int8), the attention's GEMMs and softmax (fp32,
@@ -42,7 +49,8 @@ struct DecoderOptions {
   // convs, resizing, FiLM and resampling are scalar references (runtime/graph/heads.h).
   const char* kernels = nullptr;
   // Called before every Linear/conv with its fp32 input rows, as TokenizerOptions::observer
-  // (calibration in dt-quant, per-layer errors in dt-accuracy). Null in production.
+  // (calibration in dt-quant, per-layer errors in dt-accuracy). With a pool it may be called
+  // from several workers at once. Null in production.
   void (*observer)(void* ctx, const char* weight, const float* x, int64_t rows, int64_t cols, int64_t ld) = nullptr;
   void* observer_ctx = nullptr;
   // Called before (end = false) and after (end = true) every node, as TokenizerOptions::node_hook
@@ -113,6 +121,16 @@ class Decoder {
   Status init_common(const Rig& rig, uint8_t* persistent);
 
   float* f(int buffer) const { return mem_.f32(buffer); }
+  int workers() const { return parallel_workers(opts_.parallel); }
+  template <class F>
+  void parallel(int n_tasks, F&& fn) const;  // fn(task, worker) on the pool, or inline
+  HeadCtx head_ctx(int worker) const;        // ctx_ with worker's Linear pack buffer
+  // One worker's part of a block's scratch (after the shared qkv and attention output).
+  struct BlockWorkerScratch {
+    float *ln, *hid, *tmp;
+    void* attn;
+  };
+  BlockWorkerScratch block_worker_scratch(float* scratch, int worker) const;
   Status init_quant_tables();
   void exec_embed(const Node& n);
   void exec_block(const Node& n);
@@ -143,7 +161,9 @@ class Decoder {
   float* quant_deq_ = nullptr;   // [linear_rows_] int8: in_scale · w_scale per output row
   int32_t* quant_wsum_ = nullptr;  // [linear_rows_] int8: weight row sums
   uint8_t* tiles_mem_ = nullptr;
-  void* pack_ = nullptr;         // packed-input scratch of the Linear kernels
+  uint8_t* pack_ = nullptr;      // packed-input scratch of the Linear kernels, one per worker
+  size_t pack_stride_ = 0;       // bytes between two workers' pack buffers
+  int64_t block_worker_floats_ = 0;  // per-worker part of a block's scratch (block_worker_scratch)
   int64_t linear_rows_ = 0, linear_k_max_ = 0;  // over the quantisable Linears (plan)
   const kern::KernelSet* ks_ = nullptr;
   HeadCtx ctx_{};

@@ -26,6 +26,7 @@ TokenizerOptions tok_options(const PipelineOptions& o, size_t min_planned) {
 DecoderOptions dec_options(const PipelineOptions& o) {
   DecoderOptions d = o.decoder;
   d.kernels = o.kernels;
+  d.parallel = o.parallel;
   return d;
 }
 }  // namespace

@@ -36,8 +36,8 @@ bool parse_run_mode(const char* name, RunMode* out);  // false for an unknown na
 struct PipelineOptions {
   RunMode mode = RunMode::kTokenize;
   // Worker threads: a pool made once by the caller (host/thread_pool.h); null: the calling
-  // thread. The tokenizer splits its nodes over it; the decoder's graph takes no pool yet
-  // and runs on the calling thread.
+  // thread. Both graphs split their nodes over it (the decoder: block row chunks and heads,
+  // the view heads' cameras; the occupancy head runs on the calling thread).
   const Parallel* parallel = nullptr;
   // Kernel set of both graphs (runtime/kernels/dispatch.h): null or "auto" for the best this
   // CPU runs, or a set by name: "scalar", "avx2", "avx512", "neon", "dotprod", "i8mm", "bf16"
@@ -47,7 +47,7 @@ struct PipelineOptions {
   // The tokenizer's other options (observer, node_hook, …). Its keep_stages, parallel,
   // kernels and min_planned_bytes are set by the pipeline from the fields above.
   TokenizerOptions tokenizer;
-  DecoderOptions decoder;  // attn_tile, …; its kernels is set from `kernels`
+  DecoderOptions decoder;  // attn_tile, …; its kernels and parallel are set from the fields above
 };
 
 struct PipelineSummary {
