@@ -3,6 +3,10 @@
 #include <cmath>
 #include <cstring>
 
+#if defined(__x86_64__)
+#include "runtime/kernels/x86/kernels_x86.h"
+#endif
+
 namespace dtrt {
 namespace heads {
 
@@ -20,6 +24,17 @@ void depthwise_conv3x3_rows_f32(const MapRows& in, const float* w, const float* 
           for (int64_t c = 0; c < C; ++c) o[c] += w[c * 9 + dy * 3 + dx] * s[c];
         }
     }
+}
+
+// Not a KernelSet entry: every set would have to fill it, and only x86-avx512 has a fast one.
+void depthwise_conv3x3_rows(const kern::KernelSet& ks, const MapRows& in, const float* w, const float* bias,
+                            int64_t y0, int64_t y1, float* out) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels())
+    return kern::avx512::depthwise3x3_rows_f32(in.data, in.row0, in.H, in.W, in.C, w, bias, y0, y1, out);
+#endif
+  (void)ks;
+  depthwise_conv3x3_rows_f32(in, w, bias, y0, y1, out);
 }
 
 void im2col3x3_f32(const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_t n, bool relu_first, float* col) {

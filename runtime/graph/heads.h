@@ -18,6 +18,8 @@
 #pragma once
 #include <cstdint>
 
+#include "runtime/kernels/dispatch.h"
+
 namespace dtrt {
 namespace heads {
 
@@ -36,6 +38,11 @@ inline MapRows whole_map(const float* data, int64_t H, int64_t W, int64_t C) { r
 // Output rows [y0, y1) of a depthwise 3×3 conv; out holds (y1 − y0)·W·C floats.
 void depthwise_conv3x3_rows_f32(const MapRows& in, const float* w, const float* bias, int64_t y0, int64_t y1,
                                 float* out);
+
+// The same on kernel set ks: x86-avx512 has a vector kernel (runtime/kernels/x86/heads_avx512.cc,
+// bit-identical to the reference), every other set runs the reference.
+void depthwise_conv3x3_rows(const kern::KernelSet& ks, const MapRows& in, const float* w, const float* bias,
+                            int64_t y0, int64_t y1, float* out);
 
 // col[i][ci·9 + ky·3 + kx] for output pixels p0 … p0 + n − 1 of a map Wo wide (pixel
 // p = oy·Wo + ox): in(oy·stride − 1 + ky, ox·stride − 1 + kx), 0 outside the map.

@@ -149,7 +149,7 @@ void run_occ_head(const HeadCtx& ctx, const ModelConfig& c, const OccHeadW& w, c
                     static_cast<size_t>(p * Co) * sizeof(float));
     }
   }
-  heads::depthwise_conv3x3_rows_f32(heads::whole_map(plane, Hb, Wb, Co), w.dw.w, w.dw.b, 0, Hb, s + P.plane_tmp);
+  heads::depthwise_conv3x3_rows(*ctx.ks, heads::whole_map(plane, Hb, Wb, Co), w.dw.w, w.dw.b, 0, Hb, s + P.plane_tmp);
   ctx.linear(w.pw, s + P.plane_tmp, N, Co, plane, Co);
   ctx.ks->gelu_f32(plane, N * Co);
 

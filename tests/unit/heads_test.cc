@@ -4,6 +4,7 @@
 // every quantisable Linear exactly once.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <map>
@@ -50,6 +51,46 @@ TEST(Heads, DepthwiseConvOnABandEqualsTheWholeMap) {
   std::vector<float> part(3 * W * C);
   heads::depthwise_conv3x3_rows_f32(band, w.data(), b.data(), 3, 6, part.data());
   EXPECT_EQ(std::memcmp(part.data(), whole.data() + 3 * W * C, part.size() * sizeof(float)), 0);
+}
+
+// The depthwise conv on every kernel set this CPU runs (x86-avx512: a vector kernel) is
+// the reference bit for bit: random maps with channel counts around the vector width and
+// the 64-channel block, one-pixel-wide and one-row maps, bands whose rows start inside a
+// taller map, no bias, an empty row range, and maps and outputs at odd float offsets
+// (misaligned), with NaN in the output beforehand (every element must be written) and
+// NaN/Inf in the input (propagated the same way).
+TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
+  const kern::KernelSet* sets[8];
+  const int n_sets = kern::available_kernels(sets, 8);
+  struct Case {
+    int64_t H, W, C, y0, y1, row0;
+    bool bias;
+  };
+  const Case cases[] = {{5, 7, 1, 0, 5, 0, true},     {4, 3, 15, 0, 4, 0, true},   {6, 5, 16, 1, 5, 0, true},
+                        {3, 9, 17, 0, 3, 0, false},   {7, 4, 63, 2, 6, 1, true},   {2, 6, 64, 0, 2, 0, true},
+                        {5, 5, 65, 0, 5, 0, true},    {1, 11, 130, 0, 1, 0, true}, {9, 1, 33, 0, 9, 0, true},
+                        {8, 6, 128, 3, 7, 2, true},   {4, 4, 20, 2, 2, 0, true},   {1, 1, 48, 0, 1, 0, false}};
+  uint64_t seed = 40;
+  for (const Case& k : cases) {
+    const int64_t band_rows = k.H - k.row0;  // the band holds rows [row0, H)
+    for (int64_t misalign : {0, 3}) {
+      std::vector<float> map = random_floats(misalign + band_rows * k.W * k.C, ++seed);
+      if (k.C > 2 && map.size() > 10) map[misalign + 1] = NAN, map[misalign + 2] = INFINITY;
+      const std::vector<float> w = random_floats(k.C * 9, ++seed), b = random_floats(k.C, ++seed);
+      const MapRows in{map.data() + misalign, k.row0, band_rows, k.H, k.W, k.C};
+      const size_t n_out = static_cast<size_t>((k.y1 - k.y0) * k.W * k.C);
+      std::vector<float> want(n_out + misalign, NAN), got(n_out + misalign, NAN);
+      heads::depthwise_conv3x3_rows_f32(in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1, want.data() + misalign);
+      for (int s = 0; s < n_sets; ++s) {
+        std::fill(got.begin(), got.end(), NAN);
+        heads::depthwise_conv3x3_rows(*sets[s], in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1,
+                                      got.data() + misalign);
+        EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n_out * sizeof(float)))
+            << sets[s]->name << " H " << k.H << " W " << k.W << " C " << k.C << " rows " << k.y0 << "-" << k.y1
+            << " misalign " << misalign;
+      }
+    }
+  }
 }
 
 TEST(Heads, Im2colMatchesTheConvWeightOrderWithPaddingStrideAndRelu) {

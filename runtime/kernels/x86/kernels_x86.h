@@ -1,7 +1,7 @@
 // The x86 kernel entry points, one namespace per instruction set; the tables that the
 // dispatcher picks from are in kernels_avx2.cc and kernels_avx512.cc. Signatures are those
 // of kern::KernelSet (runtime/kernels/dispatch.h). Defined in gemm_*.cc, norm_act_avx512.cc,
-// msda_avx512.cc and preprocess_avx2.cc.
+// msda_avx512.cc, heads_avx512.cc and preprocess_avx2.cc.
 #pragma once
 #include <cstdint>
 
@@ -33,6 +33,10 @@ namespace avx512 {
 DTRT_X86_KERNELS
 void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
 void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
+// The heads' depthwise 3×3 conv (heads_avx512.cc; not a KernelSet entry: only this set has a
+// fast one, runtime/graph/heads.cc picks it). Rows [row0, …) of an [H][W][C] map at `in`.
+void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
+                           const float* bias, int64_t y0, int64_t y1, float* out);
 // The bf16 Linear has two tiles (gemm_bf16_avx512.cc): native vdpbf16ps, and bf16 widened
 // into the fp32 FMA tile (gemm_avx512.cc). linear_bf16 runs bf16_tile(): chosen once by a
 // measured issue rate (kAuto: not chosen yet, measure on the next call), or forced.

@@ -1,0 +1,85 @@
+// AVX-512 kernels of the decoder's heads. Reference: runtime/graph/heads.h; the graph
+// calls them through heads::depthwise_conv3x3_rows (runtime/graph/heads.cc) when the
+// active set is x86-avx512, and tests/unit/heads_test.cc requires bit-identical results.
+//   depthwise3x3_rows_f32  the deblocking's depthwise 3×3 conv: 16 channels per vector,
+//                          the same operations in the same order as the reference (bias,
+//                          then per tap in (dy, dx) order a multiply and a separate add,
+//                          skipped where the tap is outside the map), so it is exact.
+// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#endif
+#include <immintrin.h>
+
+#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
+    !defined(__AVX512BF16__)
+#error "heads_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
+#endif
+
+#include "runtime/kernels/x86/kernels_x86.h"
+
+namespace dtrt {
+namespace kern {
+namespace avx512 {
+
+namespace {
+constexpr int64_t kBlockVecs = 4;  // channels per block: 4 vectors, whose 9 taps' weights stay in L1
+constexpr int64_t kBlock = 16 * kBlockVecs;
+
+inline __mmask16 tail_mask(int64_t left) {
+  return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+}
+
+// Output rows [y0, y1) of channels [c0, c0 + n) (n ≤ kBlock); wt [9][kBlock] the block's
+// weights by tap, b [kBlock] its bias.
+void depthwise_block(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* wt, const float* b,
+                     int64_t c0, int64_t n, int64_t y0, int64_t y1, float* out) {
+  __mmask16 m[kBlockVecs];
+  for (int64_t j = 0; j < kBlockVecs; ++j) m[j] = tail_mask(n - 16 * j > 0 ? n - 16 * j : 0);
+  for (int64_t y = y0; y < y1; ++y)
+    for (int64_t x = 0; x < W; ++x) {
+      __m512 acc[kBlockVecs];
+      for (int64_t j = 0; j < kBlockVecs; ++j) acc[j] = _mm512_maskz_loadu_ps(m[j], b + 16 * j);
+      for (int64_t dy = 0; dy < 3; ++dy) {
+        const int64_t yy = y + dy - 1;
+        if (yy < 0 || yy >= H) continue;
+        for (int64_t dx = 0; dx < 3; ++dx) {
+          const int64_t xx = x + dx - 1;
+          if (xx < 0 || xx >= W) continue;
+          const float* s = in + ((yy - row0) * W + xx) * C + c0;
+          const float* w = wt + (dy * 3 + dx) * kBlock;
+          for (int64_t j = 0; j < kBlockVecs; ++j) {
+            if (!m[j]) break;
+            __m512 p = _mm512_mul_ps(_mm512_loadu_ps(w + 16 * j), _mm512_maskz_loadu_ps(m[j], s + 16 * j));
+            // The reference rounds the product before the add (it is built without FMA):
+            // keep GCC from contracting the two into an FMA here.
+            __asm__("" : "+v"(p));
+            acc[j] = _mm512_add_ps(acc[j], p);
+          }
+        }
+      }
+      float* o = out + ((y - y0) * W + x) * C + c0;
+      for (int64_t j = 0; j < kBlockVecs && m[j]; ++j) _mm512_mask_storeu_ps(o + 16 * j, m[j], acc[j]);
+    }
+}
+}  // namespace
+
+void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
+                           const float* bias, int64_t y0, int64_t y1, float* out) {
+  if (y1 <= y0 || W <= 0 || C <= 0) return;
+  alignas(64) float wt[9 * kBlock];  // the block's weights by tap: [9][kBlock] from PyTorch's [C][1][3][3]
+  alignas(64) float b[kBlock];
+  for (int64_t c0 = 0; c0 < C; c0 += kBlock) {
+    const int64_t n = C - c0 < kBlock ? C - c0 : kBlock;
+    for (int64_t c = 0; c < kBlock; ++c) {
+      b[c] = c < n && bias ? bias[c0 + c] : 0.0f;
+      for (int64_t t = 0; t < 9; ++t) wt[t * kBlock + c] = c < n ? w[(c0 + c) * 9 + t] : 0.0f;
+    }
+    depthwise_block(in, row0, H, W, C, wt, b, c0, n, y0, y1, out);
+  }
+}
+
+}  // namespace avx512
+}  // namespace kern
+}  // namespace dtrt
