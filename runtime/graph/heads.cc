@@ -37,22 +37,21 @@ void depthwise_conv3x3_rows(const kern::KernelSet& ks, const MapRows& in, const 
   depthwise_conv3x3_rows_f32(in, w, bias, y0, y1, out);
 }
 
+// Per output pixel the nine taps' source pixels (null outside the map) are found once, then
+// the row is written in its own order, ci·9 + ky·3 + kx, front to back: sequential stores
+// instead of nine passes with a stride of 9 floats.
 void im2col3x3_f32(const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_t n, bool relu_first, float* col) {
   const int64_t Ci = in.C;
   for (int64_t i = 0; i < n; ++i) {
     const int64_t oy = (p0 + i) / Wo, ox = (p0 + i) % Wo;
-    float* row = col + i * 9 * Ci;
+    const float* src[9];
     for (int ky = 0; ky < 3; ++ky)
-      for (int kx = 0; kx < 3; ++kx) {
-        const float* s = in.at(oy * stride - 1 + ky, ox * stride - 1 + kx);
-        float* r = row + ky * 3 + kx;
-        if (s == nullptr) {
-          for (int64_t ch = 0; ch < Ci; ++ch) r[ch * 9] = 0.0f;
-        } else if (relu_first) {
-          for (int64_t ch = 0; ch < Ci; ++ch) r[ch * 9] = s[ch] > 0.0f ? s[ch] : 0.0f;
-        } else {
-          for (int64_t ch = 0; ch < Ci; ++ch) r[ch * 9] = s[ch];
-        }
+      for (int kx = 0; kx < 3; ++kx) src[ky * 3 + kx] = in.at(oy * stride - 1 + ky, ox * stride - 1 + kx);
+    float* row = col + i * 9 * Ci;
+    for (int64_t ch = 0; ch < Ci; ++ch, row += 9)
+      for (int t = 0; t < 9; ++t) {
+        const float v = src[t] ? src[t][ch] : 0.0f;
+        row[t] = relu_first && !(v > 0.0f) ? 0.0f : v;
       }
   }
 }
