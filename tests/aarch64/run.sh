@@ -77,8 +77,11 @@ every_set_on_max() {  # each arm set forced by name on max, every precision
 # dependence, about 6 min under qemu together (the x86 run makes them): the dropped-camera
 # equivalence (three whole tiny runs of graph code), the outlier-stress quantisation study
 # (a host dt-quant algorithm; the int8 kernels it runs are tested by QuantModel.*), and the
-# synthetic world and its ground truth (host data generation, never on an ECU).
-host_only='VisibilityBorder.DroppedCamera*:QuantOutliers.*:SyntheticTruth.*:SyntheticScene.*'
+# synthetic world and its ground truth (host data generation, never on an ECU). Also left
+# to the x86 run: the pooled full-mode bit-identity (three whole full-mode runs, ~1 min under
+# qemu): how the decoder splits its tasks is graph code, the same on every architecture, and
+# the arm kernels' full mode is checked against PyTorch below.
+host_only='VisibilityBorder.DroppedCamera*:QuantOutliers.*:SyntheticTruth.*:SyntheticScene.*:ThreadPool.PooledFullModeIsBitIdentical'
 add "max: unit tests (all but host-only)" q max "$abuild/test/dt-unit-tests" --gtest_filter="-$host_only"
 # The kernel-set tests once per set the other models choose: cortex-a53 for arm-neon (a72
 # picks the same set), cortex-a76 for arm-dotprod (as neoverse-n1). Every model still runs the
