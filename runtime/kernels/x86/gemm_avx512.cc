@@ -9,17 +9,7 @@
 // BROADCAST, one value of one output row at a time. A register tile is 2 panels (32 rows) ×
 // 12 output channels = 24 zmm accumulators, whose lanes are rows: the epilogue (bias, ReLU)
 // runs per output channel on whole vectors, then the tile is transposed into y in registers.
-// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
-#include <immintrin.h>
-
-#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
-    !defined(__AVX512BF16__)
-#error "gemm_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
-#endif
+#include "runtime/kernels/x86/avx512_common.h"
 
 #include <cstring>
 
@@ -39,30 +29,6 @@ constexpr int kP = 16;   // rows per panel
 inline int64_t panels(int64_t m) { return (m + kP - 1) / kP; }
 
 // --- Input packing ---------------------------------------------------------------------
-
-// In-register 16×16 transpose (unpack, 128-bit lane shuffles).
-inline void transpose16(__m512* r) {
-  __m512 t[16];
-  for (int i = 0; i < 8; ++i) {
-    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
-    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
-  }
-  for (int i = 0; i < 4; ++i) {
-    r[4 * i] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0x44);
-    r[4 * i + 1] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0xee);
-    r[4 * i + 2] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0x44);
-    r[4 * i + 3] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0xee);
-  }
-  for (int h = 0; h < 2; ++h)
-    for (int i = 0; i < 4; ++i) {
-      t[8 * h + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0x88);
-      t[8 * h + 4 + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0xdd);
-    }
-  for (int i = 0; i < 8; ++i) {
-    r[i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0x88);
-    r[8 + i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0xdd);
-  }
-}
 
 // fp32 panel [K][16]: 16×16 blocks loaded row-wise and transposed in registers.
 inline __m512 round_bf16(__m512 v) {  // fp32 → nearest-even bf16 → fp32 (vcvtneps2bf16)

@@ -22,16 +22,8 @@
 // 4 × 6 tile for full chunks measured 8 % slower here (173 against 188 G multiply-adds/s at
 // the fc1 shape, one thread): its 4-panel input (49 KB at K = 384) does not stay in L1,
 // and it transposes 4 panels per 6 output channels in the epilogue.
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
-#include <immintrin.h>
+#include "runtime/kernels/x86/avx512_common.h"
 #include <x86intrin.h>
-
-#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512BF16__)
-#error "gemm_bf16_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
-#endif
 
 #include <cstring>
 
@@ -51,31 +43,6 @@ inline int64_t panels(int64_t m) { return (m + kP - 1) / kP; }
 inline __mmask16 lanes(int64_t left) {  // the first min(left, 16) lanes (none when left ≤ 0)
   return left >= 16 ? static_cast<__mmask16>(0xffff)
                     : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
-}
-
-// In-register 16×16 transpose of 32-bit elements (the same shuffle network as the fp32
-// pack of gemm_avx512.cc; a copy, since that one is file-local).
-inline void transpose16(__m512* r) {
-  __m512 t[16];
-  for (int i = 0; i < 8; ++i) {
-    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
-    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
-  }
-  for (int i = 0; i < 4; ++i) {
-    r[4 * i] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0x44);
-    r[4 * i + 1] = _mm512_shuffle_ps(t[4 * i], t[4 * i + 2], 0xee);
-    r[4 * i + 2] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0x44);
-    r[4 * i + 3] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], 0xee);
-  }
-  for (int h = 0; h < 2; ++h)
-    for (int i = 0; i < 4; ++i) {
-      t[8 * h + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0x88);
-      t[8 * h + 4 + i] = _mm512_shuffle_f32x4(r[8 * h + i], r[8 * h + 4 + i], 0xdd);
-    }
-  for (int i = 0; i < 8; ++i) {
-    r[i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0x88);
-    r[8 + i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0xdd);
-  }
 }
 
 // --- Input packing: [K2][16] 32-bit bf16 pairs per panel ---------------------------------

@@ -13,16 +13,7 @@
 // broadcasts from memory for 24 vpdpbusd. Lanes are channels, so the epilogue (subtract
 // 128·Σw, convert, fma with deq and bias, ReLU, requantise) loads deq / wsum / bias as
 // vectors and stores whole rows: no transpose. u8×s8: Σ(q+128)·w = Σq·w + 128·Σw.
-// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
-#include <immintrin.h>
-
-#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__)
-#error "gemm_s8_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
-#endif
+#include "runtime/kernels/x86/avx512_common.h"
 
 #include <cstring>
 

@@ -5,17 +5,7 @@
 //                          the same operations in the same order as the reference (bias,
 //                          then per tap in (dy, dx) order a multiply and a separate add,
 //                          skipped where the tap is outside the map), so it is exact.
-// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
-#include <immintrin.h>
-
-#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
-    !defined(__AVX512BF16__)
-#error "heads_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
-#endif
+#include "runtime/kernels/x86/avx512_common.h"
 
 #include "runtime/kernels/x86/kernels_x86.h"
 

@@ -3,17 +3,7 @@
 // tap's four bilinear corners is hd contiguous floats (2 zmm for hd = 32). The graph calls
 // it on tiles of queries (64 BEV cells × one camera) so one camera's maps stay in cache.
 // Float path: same taps and weights as the reference, sums in a different order.
-// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
-#include <immintrin.h>
-
-#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
-    !defined(__AVX512BF16__)
-#error "msda_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
-#endif
+#include "runtime/kernels/x86/avx512_common.h"
 
 #include <cmath>
 

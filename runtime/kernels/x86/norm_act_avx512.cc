@@ -2,17 +2,7 @@
 // LayerNorm, add.
 // References: runtime/kernels/ref/norm_act.h. Float paths; tolerances in
 // tests/unit/gemm_simd_test.cc (exp: 2e-7 relative, erf: 3e-7 absolute, LayerNorm 1e-5).
-// GCC 12 warns inside its own AVX-512 headers (_mm512_undefined_* in masked intrinsics).
-#if defined(__GNUC__) && !defined(__clang__)
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-#pragma GCC diagnostic ignored "-Wuninitialized"
-#endif
-#include <immintrin.h>
-
-#if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
-    !defined(__AVX512BF16__)
-#error "norm_act_avx512.cc is built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
-#endif
+#include "runtime/kernels/x86/avx512_common.h"
 
 #include <cmath>
 
