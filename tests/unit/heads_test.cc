@@ -79,7 +79,9 @@ TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
       const std::vector<float> w = random_floats(k.C * 9, ++seed), b = random_floats(k.C, ++seed);
       const MapRows in{map.data() + misalign, k.row0, band_rows, k.H, k.W, k.C};
       const size_t n_out = static_cast<size_t>((k.y1 - k.y0) * k.W * k.C);
-      std::vector<float> want(n_out + misalign, NAN), got(n_out + misalign, NAN);
+      // One element past the output stays NaN (nothing written past the end); it also keeps
+      // data() non-null for the empty row range, which memcmp must not be given.
+      std::vector<float> want(n_out + misalign + 1, NAN), got(n_out + misalign + 1, NAN);
       heads::depthwise_conv3x3_rows_f32(in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1, want.data() + misalign);
       for (int s = 0; s < n_sets; ++s) {
         std::fill(got.begin(), got.end(), NAN);
@@ -88,6 +90,7 @@ TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
         EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n_out * sizeof(float)))
             << sets[s]->name << " H " << k.H << " W " << k.W << " C " << k.C << " rows " << k.y0 << "-" << k.y1
             << " misalign " << misalign;
+        EXPECT_TRUE(std::isnan(got[misalign + n_out])) << sets[s]->name << ": wrote past the output";
       }
     }
   }
