@@ -32,6 +32,12 @@ std::vector<float> payload(uint64_t id, uint32_t c) {
   return p;
 }
 
+// Per process: two test runs on one machine (the host suite beside the aarch64 one under
+// qemu) must not open each other's rings.
+std::string unique_ring_name(const char* what) {
+  return "/dt-unit-ring-" + std::string(what) + "-" + std::to_string(getpid());
+}
+
 std::string temp_dir() {
   char t[] = "/tmp/dt-sink-XXXXXX";
   return mkdtemp(t);
@@ -68,7 +74,8 @@ TEST(FileSink, SingleFileAndDirectorySequence) {
 }
 
 TEST(ShmRing, LayoutPublishAndRead) {
-  const char* name = "/dt-unit-ring-a";
+  const std::string name_s = unique_ring_name("a");
+  const char* name = name_s.c_str();
   const uint32_t C = 16;
   const size_t bytes = 32 * 32 * C * 4;
   ShmRingSink ring;
@@ -107,7 +114,8 @@ TEST(ShmRing, LayoutPublishAndRead) {
 // the reader sees only increasing frame sets whose checksums hold, and the seqlock
 // rejects copies the writer overwrote.
 TEST(ShmRing, ConcurrentWriterNeverYieldsATornFrame) {
-  const char* name = "/dt-unit-ring-b";
+  const std::string name_s = unique_ring_name("b");
+  const char* name = name_s.c_str();
   const uint32_t C = 64;
   const size_t bytes = 32 * 32 * C * 4;
   ShmRingSink ring;
