@@ -82,7 +82,12 @@ every_set_on_max() {  # each arm set forced by name on max, every precision
 # qemu): how the decoder splits its tasks is graph code, the same on every architecture, and
 # the arm kernels' full mode is checked against PyTorch below.
 host_only='VisibilityBorder.DroppedCamera*:QuantOutliers.*:SyntheticTruth.*:SyntheticScene.*:ThreadPool.PooledFullModeIsBitIdentical'
-add "max: unit tests (all but host-only)" q max "$abuild/test/dt-unit-tests" --gtest_filter="-$host_only"
+# In two gtest shards (each test in exactly one): the whole suite under max was the critical
+# path of this script (884 s of a 968 s run), the two halves run beside the other checks.
+for shard in 0 1; do
+  add "max: unit tests (all but host-only), shard $((shard + 1))/2" \
+    GTEST_TOTAL_SHARDS=2 GTEST_SHARD_INDEX=$shard q max "$abuild/test/dt-unit-tests" --gtest_filter="-$host_only"
+done
 # The kernel-set tests once per set the other models choose: cortex-a53 for arm-neon (a72
 # picks the same set), cortex-a76 for arm-dotprod (as neoverse-n1). Every model still runs the
 # set check, the golden, the heap counter and the bit-identity comparison below.
@@ -110,7 +115,9 @@ add "per-ISA objects: no weak symbols" tests/lib/check_isa_objects.sh "$abuild"
 for i in "${!names[@]}"; do
   while [ "$(jobs -rp | wc -l)" -ge "$jobs_max" ]; do wait -n; done
   ( t0=$SECONDS; rc=0; eval "${cmds[$i]}" > "$work/job$i.out" 2>&1 || rc=$?
-    cpu=$(times | tail -n 1 | awk '{ split($1, u, /[ms]/); split($2, s, /[ms]/); printf "%d", u[1] * 60 + u[2] + s[1] * 60 + s[2] }')
+    # times must run in this subshell, not in a pipeline's: only this one waited for the job.
+    times > "$work/job$i.times"
+    cpu=$(tail -n 1 "$work/job$i.times" | awk '{ split($1, u, /[ms]/); split($2, s, /[ms]/); printf "%d", u[1] * 60 + u[2] + s[1] * 60 + s[2] }')
     echo "$rc $((SECONDS - t0)) $cpu" > "$work/job$i.rc" ) &
 done
 wait
