@@ -19,17 +19,10 @@
 #include "host/seeded_init.h"
 #include "runtime/kernels/dispatch.h"
 #include "runtime/kernels/quant_types.h"
+#include "tests/unit/aligned_buffer.h"
 
 namespace dtrt {
 namespace {
-
-struct AlignedBuf {
-  std::vector<uint8_t> store;
-  void* p;
-  explicit AlignedBuf(size_t n) : store(n + 64) {
-    p = store.data() + (64 - reinterpret_cast<uintptr_t>(store.data()) % 64) % 64;
-  }
-};
 
 // One way to run the bf16 Linear: a fast set, and for x86-avx512 the tile it is forced to.
 struct Variant {
@@ -82,7 +75,7 @@ void check_case(const Variant& v, const Case& c, const std::vector<float>& xbuf,
   std::vector<uint16_t> w(wf.size());
   for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
   std::vector<float> y0(static_cast<size_t>(c.M * ldy) + 1, -7.0f), y1 = y0;
-  AlignedBuf pack(kern::linear_pack_bytes(c.K));
+  AlignedBuffer pack(kern::linear_pack_bytes(c.K));
   ref::linear_bf16(x, c.M, c.K, ldx, w.data(), bias, c.N, y0.data(), ldy, act);
   {
     TileScope scope(v);

@@ -15,17 +15,10 @@
 #include "runtime/kernels/quant_types.h"
 #include "runtime/kernels/ref/attention.h"
 #include "runtime/kernels/ref/norm_act.h"
+#include "tests/unit/aligned_buffer.h"
 
 namespace dtrt {
 namespace {
-
-struct Aligned {
-  std::vector<uint8_t> store;
-  void* p;
-  explicit Aligned(size_t n) : store(n + 64) {
-    p = store.data() + (64 - reinterpret_cast<uintptr_t>(store.data()) % 64) % 64;
-  }
-};
 
 std::vector<const kern::KernelSet*> fast_sets() {
   const kern::KernelSet* all[kern::kMaxKernelSets];
@@ -70,7 +63,7 @@ TEST(GemmSimd, LinearF32MatchesReference) {
         const int64_t ldx = s.K + 3, ldy = s.N + 2;
         auto x = rnd(&r, s.M * ldx), w = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
         std::vector<float> y0(s.M * ldy, -7.0f), y1(s.M * ldy, -7.0f);
-        Aligned pack(kern::linear_pack_bytes(s.K));
+        AlignedBuffer pack(kern::linear_pack_bytes(s.K));
         ref::linear_act_f32(x.data(), s.M, s.K, ldx, w.data(), b.data(), s.N, y0.data(), ldy, ref::Act(act));
         ks->linear_f32(x.data(), s.M, s.K, ldx, w.data(), s.K, b.data(), s.N, y1.data(), ldy, ref::Act(act), pack.p);
         for (int64_t m = 0; m < s.M; ++m)
@@ -97,7 +90,7 @@ TEST(GemmSimd, LinearBf16MatchesReference) {
       std::vector<uint16_t> w(wf.size());
       for (size_t i = 0; i < w.size(); ++i) w[i] = f32_to_bf16(wf[i]);
       std::vector<float> y0(s.M * ldy), y1(s.M * ldy);
-      Aligned pack(kern::linear_pack_bytes(s.K));
+      AlignedBuffer pack(kern::linear_pack_bytes(s.K));
       ref::linear_bf16(x.data(), s.M, s.K, ldx, w.data(), b.data(), s.N, y0.data(), ldy, ref::Act::kRelu);
       ks->linear_bf16(x.data(), s.M, s.K, ldx, w.data(), b.data(), s.N, y1.data(), ldy, ref::Act::kRelu, pack.p);
       for (int64_t m = 0; m < s.M; ++m)
@@ -129,7 +122,7 @@ TEST(GemmSimd, LinearS8BitExact) {
         ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
         std::vector<float> y0(s.M * ldy, 5.0f), y1(s.M * ldy, 5.0f);
         std::vector<int8_t> q0(s.M * ldy, 9), q1(s.M * ldy, 9);
-        Aligned pack(kern::linear_pack_bytes(s.K));
+        AlignedBuffer pack(kern::linear_pack_bytes(s.K));
         const ref::Act act = mode == 1 ? ref::Act::kRelu : ref::Act::kNone;
         int8_t* yq0 = mode == 2 ? q0.data() : nullptr;
         int8_t* yq1 = mode == 2 ? q1.data() : nullptr;
@@ -168,7 +161,7 @@ TEST(GemmSimd, LinearS8BitExactAcrossTilesAndBlocks) {
         ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
         std::vector<float> y0(s.M * ldy + 1, 5.0f), y1(s.M * ldy + 1, 5.0f);
         std::vector<int8_t> q0(s.M * ldy + 1, 9), q1(s.M * ldy + 1, 9);
-        Aligned pack(kern::linear_pack_bytes(s.K));
+        AlignedBuffer pack(kern::linear_pack_bytes(s.K));
         const ref::Act act = mode ? ref::Act::kRelu : ref::Act::kNone;
         const float* bias = mode ? b.data() : nullptr;
         int8_t* yq0 = mode == 2 ? q0.data() + 1 : nullptr;
@@ -246,7 +239,7 @@ TEST(GemmSimd, AttentionMatchesReferenceHead) {
       std::vector<float> o0(nk * 64), o1(nk * 64), sc(nk);
       ref::attention_head_f32(qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nk, nk, hd, 0.17f, sc.data(),
                               o0.data(), 64);
-      Aligned scratch(kern::attention_scratch_bytes(nk, hd));
+      AlignedBuffer scratch(kern::attention_scratch_bytes(nk, hd));
       kern::attention_f32(*ks, qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nk, nk, hd, 0.17f,
                           scratch.p, o1.data(), 64);
       for (int64_t i = 0; i < nk; ++i)
@@ -338,7 +331,7 @@ TEST(GemmSimd, AttentionS8MatchesReferenceHead) {
       else EXPECT_EQ(ref2, 0.0);
       for (const kern::KernelSet* ks : sets) {
         std::vector<float> o(nq * 64, 7.0f);
-        Aligned scratch(kern::attention_s8_scratch_bytes(nk, hd));
+        AlignedBuffer scratch(kern::attention_s8_scratch_bytes(nk, hd));
         kern::attention_s8(*ks, qkv.data(), ld, qkv.data() + 64, ld, qkv.data() + 128, ld, nq, nk, hd, 0.17f,
                            scratch.p, o.data(), 64);
         for (int64_t i = 0; i < nq; ++i)

@@ -22,6 +22,7 @@
 #include "runtime/kernels/dispatch.h"
 #include "runtime/kernels/quant_types.h"
 #include "runtime/kernels/ref/norm_act.h"
+#include "tests/unit/aligned_buffer.h"
 
 namespace dtrt {
 namespace {
@@ -37,14 +38,6 @@ std::vector<const kern::KernelSet*> fast() {
 #define FAST_OR_SKIP(var)                                  \
   const std::vector<const kern::KernelSet*> var = fast(); \
   if (var.empty()) GTEST_SKIP() << "no fast kernel set on this CPU (scalar only)"
-
-struct Aligned {
-  std::vector<uint8_t> store;
-  void* p;
-  explicit Aligned(size_t n) : store(n + 64) {
-    p = store.data() + (64 - reinterpret_cast<uintptr_t>(store.data()) % 64) % 64;
-  }
-};
 
 std::vector<float> rnd(SplitMix64* r, size_t n, float lo = -1.0f, float hi = 1.0f) {
   std::vector<float> v(n);
@@ -310,7 +303,7 @@ TEST(KernelBranches, LinearF32StridedWeightsNoBiasMisaligned) {
           for (int64_t k = 0; k < s.K; ++k) wd[static_cast<size_t>(n * s.K + k)] = w[static_cast<size_t>(1 + n * ldw + k)];
         std::vector<float> zero(static_cast<size_t>(s.N), 0.0f);
         std::vector<float> y0(static_cast<size_t>(s.M * ldy + 1), -7.0f), y1 = y0;
-        Aligned pack(kern::linear_pack_bytes(s.K));
+        AlignedBuffer pack(kern::linear_pack_bytes(s.K));
         ref::linear_act_f32(x.data() + 1, s.M, s.K, ldx, wd.data(), bias ? bv.data() + 1 : zero.data(), s.N,
                             y0.data() + 1, ldy, ref::Act::kNone);
         ks->linear_f32(x.data() + 1, s.M, s.K, ldx, w.data() + 1, ldw, bias ? bv.data() + 1 : nullptr, s.N,
@@ -346,7 +339,7 @@ TEST(KernelBranches, EmptyShapesWriteNothing) {
         std::vector<float> deq(5, 0.01f);
         std::vector<int32_t> ws(5, static_cast<int32_t>(K));
         std::vector<float> y(16, 3.0f);
-        Aligned pack(kern::linear_pack_bytes(K));
+        AlignedBuffer pack(kern::linear_pack_bytes(K));
         ks->linear_f32(x.data(), M, K, K, w.data(), K, b.data(), N, y.data(), 5, ref::Act::kNone, pack.p);
         ks->linear_bf16(x.data(), M, K, K, wb.data(), b.data(), N, y.data(), 5, ref::Act::kNone, pack.p);
         ks->linear_s8(x.data(), M, K, K, 0.01f, wq.data(), deq.data(), ws.data(), b.data(), N, y.data(), 5,
