@@ -106,8 +106,10 @@ Status Decoder::build_graph() {
   // A block's scratch: qkv [T][3D] and the attention output [T][D], shared; then per worker
   // its LayerNorm / MLP rows and the attention's scratch (decoder_attention.h), 64-byte
   // aligned (block_worker_scratch).
-  const int64_t attn = static_cast<int64_t>(masked_attention_gemm_scratch_bytes(opts_.attn_tile, opts_.attn_tile, T, hd) /
-                                            sizeof(float)) + 16;
+  // The fp32 or the int8 masked attention (an int8 model's blocks), whichever needs more.
+  const size_t attn_f32 = masked_attention_gemm_scratch_bytes(opts_.attn_tile, opts_.attn_tile, T, hd);
+  const size_t attn_s8 = masked_attention_gemm_s8_scratch_bytes(opts_.attn_tile, T, hd);
+  const int64_t attn = static_cast<int64_t>((attn_f32 > attn_s8 ? attn_f32 : attn_s8) / sizeof(float)) + 16;
   block_worker_floats_ = aligned_floats(kRows * (2 * D + mlp) + attn);
   const int64_t nw = workers();
   for (uint32_t i = 0; i < c.dec_blocks; ++i) {
@@ -421,10 +423,12 @@ void Decoder::exec_block(const Node& n) {
   });
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
   const ref::MaskTiles tiles = tiles_.mask_tiles();
+  // An int8 block (its qkv Linear int8) runs the int8 attention, as the tokenizer's ViT does.
+  const auto attention = bw.qkv.dtype == DType::kI8 ? masked_attention_gemm_s8 : masked_attention_gemm_f32;
   parallel(static_cast<int>(heads), [&](int h, int wk) {
     const float* base = qkv + h * hd;
-    masked_attention_gemm_f32(*ks_, base, 3 * D, base + D, 3 * D, base + 2 * D, 3 * D, hd, scale, tiles, 0, tiles.n_qt,
-                              block_worker_scratch(scratch, wk).attn, ao + h * hd, D);
+    attention(*ks_, base, 3 * D, base + D, 3 * D, base + 2 * D, 3 * D, hd, scale, tiles, 0, tiles.n_qt,
+              block_worker_scratch(scratch, wk).attn, ao + h * hd, D);
   });
   parallel(n_chunks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;

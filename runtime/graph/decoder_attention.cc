@@ -1,6 +1,10 @@
 #include "runtime/graph/decoder_attention.h"
 
+#include <cstring>
+
 #include "runtime/core/arena.h"
+#include "runtime/kernels/ref/attention.h"
+#include "runtime/kernels/ref/gemm.h"
 
 namespace dtrt {
 
@@ -12,12 +16,18 @@ size_t masked_attention_gemm_scratch_bytes(int64_t max_q_tile, int64_t max_k_til
   return s + o + r + vt + align_up(kern::linear_pack_bytes(hd > nk ? hd : nk));
 }
 
+namespace {
+int64_t largest_tile(const int32_t* start, int32_t n_tiles) {
+  int64_t mx = 0;
+  for (int32_t i = 0; i < n_tiles; ++i) mx = start[i + 1] - start[i] > mx ? start[i + 1] - start[i] : mx;
+  return mx;
+}
+}  // namespace
+
 void masked_attention_gemm_f32(const kern::KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
                                const float* v, int64_t ldv, int64_t hd, float scale, const ref::MaskTiles& t,
                                int32_t qt_begin, int32_t qt_end, void* scratch, float* out, int64_t ldo) {
-  int64_t max_q = 0, max_k = 0;
-  for (int32_t i = 0; i < t.n_qt; ++i) max_q = t.q_start[i + 1] - t.q_start[i] > max_q ? t.q_start[i + 1] - t.q_start[i] : max_q;
-  for (int32_t i = 0; i < t.n_kt; ++i) max_k = t.k_start[i + 1] - t.k_start[i] > max_k ? t.k_start[i + 1] - t.k_start[i] : max_k;
+  const int64_t max_q = largest_tile(t.q_start, t.n_qt), max_k = largest_tile(t.k_start, t.n_kt);
   uint8_t* base = static_cast<uint8_t*>(scratch);
   float* s = reinterpret_cast<float*>(base);  // [m][n_allowed] scores, then weights
   base += align_up(static_cast<size_t>(max_q * t.nk) * sizeof(float));
@@ -80,6 +90,143 @@ void masked_attention_gemm_f32(const kern::KernelSet& ks, const float* q, int64_
       }
       col += nc;
       kt = end;
+    }
+  }
+}
+
+namespace {
+struct MaskedS8Scratch {  // the layout of masked_attention_gemm_s8's scratch, 64-byte aligned parts
+  float* s;        // [B][nk]      scores of the allowed runs side by side, then exponentials;
+                   //              also the scalar kernel's scratch for a mixed query tile
+  float* deq_s;    // [nk]         sq · sk of the allowed keys, side by side
+  float* sk;       // [nk]         key scales
+  int32_t* ksum;   // [nk]         Σ_d kq (the u8×s8 kernels' offset correction)
+  int8_t* kq;      // [nk][hd]     keys, per-row int8
+  int8_t* vq;      // [hd][nk]     values transposed, per-channel int8
+  int8_t* vg;      // [hd + 1][nk] a query tile's allowed columns of vq; row hd all ones (Σ pq)
+  float* deq_v;    // [hd + 1]     value scales, 1 for the ones row
+  int32_t* vsum;   // [hd + 1]     row sums of vg
+  float* qs;       // [B]          per-row query scales of a block
+  float* o;        // [B][hd + 1]
+  void* pack;      // linear_pack_bytes(max(nk, hd))
+  size_t bytes;
+};
+
+MaskedS8Scratch masked_s8_layout(void* base, int64_t max_q_tile, int64_t nk, int64_t hd) {
+  const int64_t B = max_q_tile < ref::kAttnBlockS8 ? max_q_tile : ref::kAttnBlockS8;
+  size_t at = 0;
+  auto take = [&](size_t bytes) {
+    const size_t p = at;
+    at += align_up(bytes);
+    return base ? static_cast<uint8_t*>(base) + p : nullptr;  // null base: sizes only
+  };
+  const size_t f = sizeof(float), n = static_cast<size_t>(nk), h = static_cast<size_t>(hd);
+  const size_t s_bytes = static_cast<size_t>(B) * n * f, ref_bytes = ref::masked_attention_s8_scratch_floats(nk, hd) * f;
+  MaskedS8Scratch l;
+  l.s = reinterpret_cast<float*>(take(s_bytes > ref_bytes ? s_bytes : ref_bytes));
+  l.deq_s = reinterpret_cast<float*>(take(n * f));
+  l.sk = reinterpret_cast<float*>(take(n * f));
+  l.ksum = reinterpret_cast<int32_t*>(take(n * 4));
+  l.kq = reinterpret_cast<int8_t*>(take(n * h));
+  l.vq = reinterpret_cast<int8_t*>(take(h * n));
+  l.vg = reinterpret_cast<int8_t*>(take((h + 1) * n));
+  l.deq_v = reinterpret_cast<float*>(take((h + 1) * f));
+  l.vsum = reinterpret_cast<int32_t*>(take((h + 1) * 4));
+  l.qs = reinterpret_cast<float*>(take(static_cast<size_t>(B) * f));
+  l.o = reinterpret_cast<float*>(take(static_cast<size_t>(B) * (h + 1) * f));
+  l.pack = take(kern::linear_pack_bytes(nk > hd ? nk : hd));
+  l.bytes = at;
+  return l;
+}
+
+void zero_rows(float* out, int64_t ldo, int64_t r0, int64_t r1, int64_t hd) {
+  for (int64_t i = r0; i < r1; ++i)
+    for (int64_t d = 0; d < hd; ++d) out[i * ldo + d] = 0.0f;
+}
+
+// The allowed columns of Vᵀ for one row of the summary, side by side, and a row of ones.
+void gather_allowed_values(const MaskedS8Scratch& l, const ref::MaskTiles& t, const uint8_t* row, int64_t hd,
+                           int64_t n) {
+  int64_t col = 0;
+  for (int32_t kt = 0; kt < t.n_kt; ++kt) {
+    if (row[kt] != ref::kTileAll) continue;
+    const int64_t c0 = t.k_start[kt], nc = t.k_start[kt + 1] - c0;
+    for (int64_t d = 0; d < hd; ++d) std::memcpy(l.vg + d * n + col, l.vq + d * t.nk + c0, static_cast<size_t>(nc));
+    col += nc;
+  }
+  std::memset(l.vg + hd * n, 1, static_cast<size_t>(n));
+  ref::weight_row_sums_s8(l.vg, hd + 1, n, l.vsum);
+}
+}  // namespace
+
+size_t masked_attention_gemm_s8_scratch_bytes(int64_t max_q_tile, int64_t nk, int64_t hd) {
+  return masked_s8_layout(nullptr, max_q_tile, nk, hd).bytes;
+}
+
+void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
+                              const float* v, int64_t ldv, int64_t hd, float scale, const ref::MaskTiles& t,
+                              int32_t qt_begin, int32_t qt_end, void* scratch, float* out, int64_t ldo) {
+  const int64_t nk = t.nk;
+  if (nk == 0) {
+    zero_rows(out, ldo, t.q_start[qt_begin], t.q_start[qt_end], hd);
+    return;
+  }
+  const MaskedS8Scratch l = masked_s8_layout(scratch, largest_tile(t.q_start, t.n_qt), nk, hd);
+  ks.quantize_rows_s8(k, nk, hd, ldk, l.kq, hd, l.sk);
+  ref::weight_row_sums_s8(l.kq, nk, hd, l.ksum);
+  ref::quantize_value_channels_s8(v, ldv, nk, hd, l.vq, 1, nk, l.deq_v);
+  l.deq_v[hd] = 1.0f;
+  const uint8_t* gathered = nullptr;  // the summary row whose allowed values vg holds
+  for (int32_t qt = qt_begin; qt < qt_end; ++qt) {
+    const int64_t r0 = t.q_start[qt], r1 = t.q_start[qt + 1];
+    const uint8_t* row = t.summary + static_cast<int64_t>(qt) * t.n_kt;
+    bool mixed = false;
+    int64_t n = 0;  // allowed keys
+    for (int32_t kt = 0; kt < t.n_kt; ++kt) {
+      mixed = mixed || row[kt] == ref::kTileMixed;
+      if (row[kt] == ref::kTileAll) n += t.k_start[kt + 1] - t.k_start[kt];
+    }
+    if (mixed) {  // not the decoder's case: the scalar kernel reads the mask
+      ref::masked_attention_s8(q, ldq, k, ldk, v, ldv, hd, scale, t, qt, qt + 1, l.s, out, ldo);
+      continue;
+    }
+    if (n == 0) {
+      zero_rows(out, ldo, r0, r1, hd);
+      continue;
+    }
+    // Query tiles of one token group have the same row: gather once for all of them.
+    if (!gathered || std::memcmp(gathered, row, static_cast<size_t>(t.n_kt)) != 0) {
+      gather_allowed_values(l, t, row, hd, n);
+      gathered = row;
+    }
+    for (int64_t b0 = r0; b0 < r1; b0 += ref::kAttnBlockS8) {
+      const int64_t m = r1 - b0 < ref::kAttnBlockS8 ? r1 - b0 : ref::kAttnBlockS8;
+      const float* qb = q + b0 * ldq;
+      ks.quantize_rows_s8(qb, m, hd, ldq, nullptr, 0, l.qs);
+      float sq = 0.0f;
+      for (int64_t i = 0; i < m; ++i) sq = l.qs[i] > sq ? l.qs[i] : sq;
+      if (!(sq > 0.0f)) sq = 1.0f;
+      int64_t col = 0;  // S = Q·Kᵀ over the allowed runs, side by side in s [m][n]
+      for (int32_t kt = 0; kt < t.n_kt;) {
+        if (row[kt] != ref::kTileAll) { ++kt; continue; }
+        int32_t end = kt;
+        while (end < t.n_kt && row[end] == ref::kTileAll) ++end;
+        const int64_t c0 = t.k_start[kt], nc = t.k_start[end] - c0;
+        for (int64_t j = 0; j < nc; ++j) l.deq_s[col + j] = sq * l.sk[c0 + j];
+        ks.linear_s8(qb, m, hd, ldq, sq, l.kq + c0 * hd, l.deq_s + col, l.ksum + c0, nullptr, nc, l.s + col, n,
+                     kern::Act::kNone, nullptr, 0.0f, l.pack);
+        col += nc;
+        kt = end;
+      }
+      ks.exp_rows_f32(l.s, m, n, n, scale);
+      ks.linear_s8(l.s, m, n, n, 1.0f / 127.0f, l.vg, l.deq_v, l.vsum, nullptr, hd + 1, l.o, hd + 1, kern::Act::kNone,
+                   nullptr, 0.0f, l.pack);
+      for (int64_t i = 0; i < m; ++i) {
+        const float* o = l.o + i * (hd + 1);
+        float* y = out + (b0 + i) * ldo;
+        const float inv = o[hd] > 0.0f ? 1.0f / o[hd] : 0.0f;
+        for (int64_t d = 0; d < hd; ++d) y[d] = o[hd] > 0.0f ? o[d] * inv : 0.0f;
+      }
     }
   }
 }

@@ -27,4 +27,17 @@ void masked_attention_gemm_f32(const kern::KernelSet& ks, const float* q, int64_
                                const float* v, int64_t ldv, int64_t hd, float scale, const ref::MaskTiles& tiles,
                                int32_t qt_begin, int32_t qt_end, void* scratch, float* out, int64_t ldo);
 
+// The int8 version (an int8 model's decoder): ref::masked_attention_s8's arithmetic
+// (runtime/kernels/ref/masked_attention.h), both products through ks.linear_s8 as in
+// kern::attention_s8. Keys and values are quantised once per call, so a call should cover
+// a whole head. Per query tile, the allowed columns of the quantised Vᵀ are gathered once
+// (with a row of ones that returns Σ pq), then per block of ref::kAttnBlockS8 queries:
+// S over the allowed runs side by side, exponentials, one int8 product with the gathered
+// values. Mixed tiles go to the scalar kernel, as in the fp32 version.
+size_t masked_attention_gemm_s8_scratch_bytes(int64_t max_q_tile, int64_t nk, int64_t hd);
+
+void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
+                              const float* v, int64_t ldv, int64_t hd, float scale, const ref::MaskTiles& tiles,
+                              int32_t qt_begin, int32_t qt_end, void* scratch, float* out, int64_t ldo);
+
 }  // namespace dtrt

@@ -25,6 +25,17 @@ void attention_head_f32(const float* q, int64_t ldq, const float* k, int64_t ldk
   }
 }
 
+void quantize_value_channels_s8(const float* v, int64_t ldv, int64_t nk, int64_t hd, int8_t* vq, int64_t sj,
+                                int64_t sd, float* sv) {
+  for (int64_t d = 0; d < hd; ++d) {
+    float mx = 0.0f;
+    for (int64_t j = 0; j < nk; ++j) mx = std::fabs(v[j * ldv + d]) > mx ? std::fabs(v[j * ldv + d]) : mx;
+    sv[d] = mx / 127.0f;
+    const float inv = mx > 0.0f ? 1.0f / sv[d] : 0.0f;
+    for (int64_t j = 0; j < nk; ++j) vq[j * sj + d * sd] = quantize_s8(v[j * ldv + d], inv);
+  }
+}
+
 void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
                        int64_t nq, int64_t nk, int64_t hd, float scale, float* scratch, float* out, int64_t ldo) {
   float* e = scratch;                                   // [nk] one row of scores / exponentials
@@ -36,13 +47,7 @@ void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk,
     for (int64_t d = 0; d < hd; ++d) out[i * ldo + d] = 0.0f;
   if (nk == 0) return;
   quantize_rows_s8(k, nk, hd, ldk, kq, hd, sk);
-  for (int64_t d = 0; d < hd; ++d) {
-    float mx = 0.0f;
-    for (int64_t j = 0; j < nk; ++j) mx = std::fabs(v[j * ldv + d]) > mx ? std::fabs(v[j * ldv + d]) : mx;
-    sv[d] = mx / 127.0f;
-    const float inv = mx > 0.0f ? 1.0f / sv[d] : 0.0f;
-    for (int64_t j = 0; j < nk; ++j) vq[j * hd + d] = quantize_s8(v[j * ldv + d], inv);
-  }
+  quantize_value_channels_s8(v, ldv, nk, hd, vq, hd, 1, sv);
   const float e_inv = 1.0f / (1.0f / 127.0f);  // as linear_s8 computes 1/in_scale for in_scale = 1/127
   for (int64_t b0 = 0; b0 < nq; b0 += kAttnBlockS8) {
     const int64_t b1 = nq - b0 < kAttnBlockS8 ? nq : b0 + kAttnBlockS8;

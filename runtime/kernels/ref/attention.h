@@ -23,6 +23,12 @@ void attention_head_f32(const float* q, int64_t ldq, const float* k, int64_t ldk
 // Both products are int8 × int8 with int32 sums, as the int8 Linears. (An all-zero key row
 // or value channel has scale 0 and q 0.) scratch: 2·nk + hd + ⌈nk·hd/2⌉ floats.
 constexpr int64_t kAttnBlockS8 = 64;
+
+// The values' per-channel int8 of the int8 attentions: sv[d] = max_j|v_jd|/127 over the nk
+// rows of v, vq(j, d) = quantize_s8(v_jd / sv[d]) stored at vq[j·sj + d·sd] (sj = hd, sd = 1
+// keeps v's layout; sj = 1, sd = nk stores it transposed). An all-zero channel: sv 0, q 0.
+void quantize_value_channels_s8(const float* v, int64_t ldv, int64_t nk, int64_t hd, int8_t* vq, int64_t sj,
+                                int64_t sd, float* sv);
 void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
                        int64_t nq, int64_t nk, int64_t hd, float scale, float* scratch, float* out, int64_t ldo);
 

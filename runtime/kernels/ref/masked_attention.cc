@@ -2,7 +2,10 @@
 
 #include <cmath>
 
+#include "runtime/kernels/quant_types.h"
+#include "runtime/kernels/ref/attention.h"
 #include "runtime/kernels/ref/gemm.h"
+#include "runtime/kernels/ref/norm_act.h"
 
 namespace dtrt {
 namespace ref {
@@ -131,6 +134,67 @@ void masked_attention_tiled_f32(const float* q, int64_t ldq, const float* k, int
       }
       const float inv = 1.0f / l[i];
       for (int64_t d = 0; d < hd; ++d) o[d] = acc[i * hd + d] * inv;
+    }
+  }
+}
+
+namespace {
+// May row r (absolute) of query tile qt see key j of key tile kt?
+bool allowed(const MaskTiles& t, int32_t qt, int64_t r, int32_t kt, int64_t j) {
+  const uint8_t kind = t.summary[static_cast<int64_t>(qt) * t.n_kt + kt];
+  return kind == kTileAll || (kind == kTileMixed && t.mask[r * t.ld_mask + j] != 0);
+}
+}  // namespace
+
+void masked_attention_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
+                         int64_t hd, float scale, const MaskTiles& t, int32_t qt_begin, int32_t qt_end,
+                         float* scratch, float* out, int64_t ldo) {
+  const int64_t nk = t.nk;
+  float* e = scratch;                                // [nk] one row's allowed scores, then exponentials
+  float* sk = e + nk;                                // [nk]
+  float* sv = sk + nk;                               // [hd]
+  int8_t* kq = reinterpret_cast<int8_t*>(sv + hd);  // [nk][hd]
+  int8_t* vq = kq + nk * hd;                         // [nk][hd]
+  quantize_rows_s8(k, nk, hd, ldk, kq, hd, sk);
+  quantize_value_channels_s8(v, ldv, nk, hd, vq, hd, 1, sv);
+  const float e_inv = 1.0f / (1.0f / 127.0f);  // as linear_s8 computes 1/in_scale for in_scale = 1/127
+  for (int32_t qt = qt_begin; qt < qt_end; ++qt) {
+    const int64_t r0 = t.q_start[qt], r1 = t.q_start[qt + 1];
+    for (int64_t b0 = r0; b0 < r1; b0 += kAttnBlockS8) {
+      const int64_t b1 = r1 - b0 < kAttnBlockS8 ? r1 : b0 + kAttnBlockS8;
+      float mx = 0.0f;
+      for (int64_t i = b0; i < b1; ++i)
+        for (int64_t d = 0; d < hd; ++d) mx = std::fabs(q[i * ldq + d]) > mx ? std::fabs(q[i * ldq + d]) : mx;
+      const float sq = mx > 0.0f ? mx / 127.0f : 1.0f;
+      const float q_inv = 1.0f / sq;
+      for (int64_t i = b0; i < b1; ++i) {
+        float* o = out + i * ldo;
+        for (int64_t d = 0; d < hd; ++d) o[d] = 0.0f;
+        int64_t n = 0;  // allowed keys of this row, their scores side by side in e
+        for (int32_t kt = 0; kt < t.n_kt; ++kt)
+          for (int64_t j = t.k_start[kt]; j < t.k_start[kt + 1]; ++j) {
+            if (!allowed(t, qt, i, kt, j)) continue;
+            int32_t acc = 0;
+            for (int64_t d = 0; d < hd; ++d)
+              acc += static_cast<int32_t>(quantize_s8(q[i * ldq + d], q_inv)) * static_cast<int32_t>(kq[j * hd + d]);
+            e[n++] = static_cast<float>(acc) * (sq * sk[j]);
+          }
+        if (n == 0) continue;  // sees nothing: zeros
+        exp_rows_f32(e, 1, n, n, scale);
+        int32_t psum = 0;
+        for (int64_t c = 0; c < n; ++c) psum += quantize_s8(e[c], e_inv);
+        if (psum <= 0) continue;  // only when the scores are not finite: zeros, not NaN
+        const float inv_sum = 1.0f / static_cast<float>(psum);
+        for (int64_t d = 0; d < hd; ++d) {
+          int32_t acc = 0;
+          int64_t c = 0;
+          for (int32_t kt = 0; kt < t.n_kt; ++kt)
+            for (int64_t j = t.k_start[kt]; j < t.k_start[kt + 1]; ++j)
+              if (allowed(t, qt, i, kt, j))
+                acc += static_cast<int32_t>(quantize_s8(e[c++], e_inv)) * static_cast<int32_t>(vq[j * hd + d]);
+          o[d] = (static_cast<float>(acc) * sv[d]) * inv_sum;
+        }
+      }
     }
   }
 }

@@ -70,5 +70,24 @@ void masked_attention_tiled_f32(const float* q, int64_t ldq, const float* k, int
                                 int64_t ldv, int64_t hd, float scale, const MaskTiles& tiles, int32_t qt_begin,
                                 int32_t qt_end, float* scratch, float* out, int64_t ldo);
 
+// The int8 version (an int8 model's decoder; docs/quantization.md): the arithmetic of
+// attention_head_s8 (runtime/kernels/ref/attention.h) over the keys each row may see.
+//   keys per row sk_j, values per channel sv_d: over all nk keys of the head (the mask
+//     does not change them, so they are quantised once per head);
+//   queries per block of kAttnBlockS8 rows counted from the start of each query tile:
+//     sq = max|q_block|/127 (1 when 0);
+//   for row i, over its allowed keys j in key order (none in kTileNone tiles, all in
+//   kTileAll, mask(i, j) in kTileMixed):
+//     s_ij = float(Σ_d qq_id·kq_jd)·(sq·sk_j),  e_ij = exp(s_ij·scale − max_j s_ij·scale),
+//     pq_ij = quantize_s8(e_ij·127),  out_id = (float(Σ_j pq_ij·vq_jd)·sv_d)·(1/float(Σ_j pq_ij)).
+// A row that allows no key, or whose scores are not finite, gives zeros.
+// scratch: masked_attention_s8_scratch_floats(nk, hd) floats.
+inline size_t masked_attention_s8_scratch_floats(int64_t nk, int64_t hd) {
+  return static_cast<size_t>(2 * nk + hd + (2 * nk * hd + 3) / 4);
+}
+void masked_attention_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
+                         int64_t hd, float scale, const MaskTiles& tiles, int32_t qt_begin, int32_t qt_end,
+                         float* scratch, float* out, int64_t ldo);
+
 }  // namespace ref
 }  // namespace dtrt
