@@ -56,6 +56,16 @@ void im2col3x3_f32(const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_
   }
 }
 
+void im2col3x3(const kern::KernelSet& ks, const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_t n,
+               bool relu_first, float* col) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels())
+    return kern::avx512::im2col3x3_f32(in.data, in.row0, in.H, in.W, in.C, stride, Wo, p0, n, relu_first, col);
+#endif
+  (void)ks;
+  im2col3x3_f32(in, stride, Wo, p0, n, relu_first, col);
+}
+
 void im2col3x3x3_f32(const MapRows& vol, int64_t S, int64_t v0, int64_t n, float* col) {
   const int64_t Ci = vol.C, W = vol.W;
   const MapRows cells{vol.data, vol.row0, vol.rows, vol.H, vol.W, S * Ci};  // one "pixel" = S slices of C

@@ -47,6 +47,9 @@ void depthwise_conv3x3_rows(const kern::KernelSet& ks, const MapRows& in, const 
 // col[i][ci·9 + ky·3 + kx] for output pixels p0 … p0 + n − 1 of a map Wo wide (pixel
 // p = oy·Wo + ox): in(oy·stride − 1 + ky, ox·stride − 1 + kx), 0 outside the map.
 void im2col3x3_f32(const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_t n, bool relu_first, float* col);
+// The same on kernel set ks (x86-avx512 has a vector one, bit-identical; others run the reference).
+void im2col3x3(const kern::KernelSet& ks, const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_t n,
+               bool relu_first, float* col);
 
 // The volume band holds rows [row0, row0 + rows) of an [H][W][S][C] volume. For output
 // voxels v0 … v0 + n − 1, voxel v = (y·W + x)·S + z counted from global row 0:

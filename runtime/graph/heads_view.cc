@@ -35,7 +35,7 @@ void conv3x3_rows(const HeadCtx& ctx, const LinearW& l, const MapRows& in, int s
   const int64_t K = 9 * in.C, n = (oy1 - oy0) * Wo;
   for (int64_t p = 0; p < n; p += kHeadRows) {
     const int64_t m = std::min(kHeadRows, n - p);
-    heads::im2col3x3_f32(in, stride, Wo, oy0 * Wo + p, m, relu_first, col);
+    heads::im2col3x3(*ctx.ks, in, stride, Wo, oy0 * Wo + p, m, relu_first, col);
     ctx.linear(l, col, m, K, out + p * l.out, l.out, act);
   }
 }

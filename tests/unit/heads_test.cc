@@ -112,6 +112,47 @@ TEST(Heads, Im2colMatchesTheConvWeightOrderWithPaddingStrideAndRelu) {
         }
 }
 
+// Every set's im2col against the reference, bit for bit: channel counts around the vector
+// width, both strides, a band whose first row is not 0, a start pixel inside the map, NaN,
+// ±inf and −0 under the ReLU, misaligned pointers, and nothing written past the rows.
+TEST(Heads, Im2colEveryKernelSetIsBitIdenticalToTheReference) {
+  const kern::KernelSet* sets[8];
+  const int n_sets = kern::available_kernels(sets, 8);
+  struct Case {
+    int64_t H, W, C, row0;
+    int stride;
+  };
+  const Case cases[] = {{5, 4, 1, 0, 1},   {4, 7, 3, 0, 2},   {6, 5, 15, 0, 1}, {5, 6, 16, 0, 2}, {7, 3, 17, 2, 1},
+                        {3, 8, 32, 0, 1},  {9, 5, 48, 3, 2},  {4, 4, 130, 1, 1}, {1, 1, 64, 0, 1}, {2, 9, 33, 0, 2}};
+  uint64_t seed = 70;
+  for (const Case& k : cases) {
+    const int64_t Ho = k.stride == 1 ? k.H : (k.H - 1) / 2 + 1, Wo = k.stride == 1 ? k.W : (k.W - 1) / 2 + 1;
+    // Output rows whose taps all lie in the band [row0, H): from oy_first on.
+    const int64_t oy_first = k.row0 == 0 ? 0 : k.stride == 1 ? k.row0 + 1 : (k.row0 + 2) / 2;
+    if (oy_first >= Ho) continue;
+    const int64_t p0 = oy_first * Wo + (Wo > 1 ? 1 : 0), n = Ho * Wo - p0;
+    for (int64_t misalign : {0, 1}) {
+      std::vector<float> map = random_floats(misalign + (k.H - k.row0) * k.W * k.C, ++seed);
+      const float specials[] = {NAN, INFINITY, -INFINITY, -0.0f, 0.0f};
+      for (size_t j = 0; j < 5 && misalign + 3 * j < map.size(); ++j) map[misalign + 3 * j] = specials[j];
+      const MapRows in{map.data() + misalign, k.row0, k.H - k.row0, k.H, k.W, k.C};
+      const size_t n_out = static_cast<size_t>(n * 9 * k.C);
+      for (bool relu : {false, true}) {
+        std::vector<float> want(n_out + misalign + 1, 7.0f), got(want);
+        heads::im2col3x3_f32(in, k.stride, Wo, p0, n, relu, want.data() + misalign);
+        for (int s = 0; s < n_sets; ++s) {
+          std::fill(got.begin(), got.end(), 7.0f);
+          heads::im2col3x3(*sets[s], in, k.stride, Wo, p0, n, relu, got.data() + misalign);
+          EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n_out * sizeof(float)))
+              << sets[s]->name << " H " << k.H << " W " << k.W << " C " << k.C << " stride " << k.stride << " relu "
+              << relu << " misalign " << misalign;
+          EXPECT_EQ(got[misalign + n_out], 7.0f) << sets[s]->name << ": wrote past the rows";
+        }
+      }
+    }
+  }
+}
+
 TEST(Heads, Im2col3dGathersTheVolumeNeighbourhood) {
   const int64_t H = 4, W = 3, S = 5, C = 2;
   const std::vector<float> vol = random_floats(H * W * S * C, 5);

@@ -5,6 +5,8 @@
 //                          the same operations in the same order as the reference (bias,
 //                          then per tap in (dy, dx) order a multiply and a separate add,
 //                          skipped where the tap is outside the map), so it is exact.
+//   im2col3x3_f32          the 3×3 convs' Linear input, 16 channels at a time (below); it
+//                          moves values, so it is exact too.
 #include "runtime/kernels/x86/avx512_common.h"
 
 #include "runtime/kernels/x86/kernels_x86.h"
@@ -67,6 +69,76 @@ void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, 
       for (int64_t t = 0; t < 9; ++t) wt[t * kBlock + c] = c < n ? w[(c0 + c) * 9 + t] : 0.0f;
     }
     depthwise_block(in, row0, H, W, C, wt, b, c0, n, y0, y1, out);
+  }
+}
+
+namespace {
+// The interleave of a 16-channel block of a row: its 144 floats, ci·9 + t, are 9 vectors;
+// lane l of vector k is tap (16k + l) % 9 of channel (16k + l) / 9. Compile-time tables, so
+// that the fully unrolled loops below get immediate masks and keep the taps in registers.
+struct Im2colLanes {
+  int32_t channel[9][16];   // permute index per output vector
+  uint16_t from_tap[9][9];  // [vector][tap]: the lanes that take that tap
+};
+constexpr Im2colLanes im2col_lanes() {
+  Im2colLanes t{};
+  for (int k = 0; k < 9; ++k)
+    for (int l = 0; l < 16; ++l) {
+      const int pos = 16 * k + l;
+      t.channel[k][l] = pos / 9;
+      t.from_tap[k][pos % 9] = static_cast<uint16_t>(t.from_tap[k][pos % 9] | (1u << l));
+    }
+  return t;
+}
+constexpr Im2colLanes kLanes = im2col_lanes();
+
+// One 16-channel block: taps v[9] → 144 floats at r.
+inline void interleave_block(const __m512 v[9], const __m512i idx[9], float* r) {
+  const __m512 zero = _mm512_setzero_ps();
+#pragma GCC unroll 9
+  for (int k = 0; k < 9; ++k) {
+    __m512 o = zero;
+#pragma GCC unroll 9
+    for (int t = 0; t < 9; ++t)
+      if (kLanes.from_tap[k][t]) o = _mm512_mask_permutexvar_ps(o, kLanes.from_tap[k][t], idx[k], v[t]);
+    _mm512_storeu_ps(r + 16 * k, o);
+  }
+}
+}  // namespace
+
+// Per output pixel: the nine taps' source pixels (null outside the map), then per block of 16
+// channels the nine tap vectors (zero outside; the ReLU as max(v, 0), which maps NaN and −0
+// to +0 as the reference's !(v > 0) does) are interleaved by masked permutes into the row's
+// order. The channels after the last full block are copied as the reference does.
+void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, int stride, int64_t Wo,
+                   int64_t p0, int64_t n, bool relu_first, float* col) {
+  __m512i idx[9];
+  for (int k = 0; k < 9; ++k) idx[k] = _mm512_loadu_si512(kLanes.channel[k]);
+  const __m512 zero = _mm512_setzero_ps();
+  const int64_t full = C / 16 * 16;
+  int64_t oy = Wo > 0 ? p0 / Wo : 0, ox = Wo > 0 ? p0 % Wo : 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const float* src[9];
+    for (int ky = 0; ky < 3; ++ky)
+      for (int kx = 0; kx < 3; ++kx) {
+        const int64_t y = oy * stride - 1 + ky, x = ox * stride - 1 + kx;
+        src[ky * 3 + kx] = y < 0 || y >= H || x < 0 || x >= W ? nullptr : in + ((y - row0) * W + x) * C;
+      }
+    float* row = col + i * 9 * C;
+    for (int64_t c0 = 0; c0 < full; c0 += 16) {
+      __m512 v[9];
+      for (int t = 0; t < 9; ++t) {
+        v[t] = src[t] ? _mm512_loadu_ps(src[t] + c0) : zero;
+        if (relu_first) v[t] = _mm512_max_ps(v[t], zero);
+      }
+      interleave_block(v, idx, row + c0 * 9);
+    }
+    for (int64_t ch = full; ch < C; ++ch)
+      for (int t = 0; t < 9; ++t) {
+        const float x = src[t] ? src[t][ch] : 0.0f;
+        row[ch * 9 + t] = relu_first && !(x > 0.0f) ? 0.0f : x;
+      }
+    if (++ox == Wo) ox = 0, ++oy;
   }
 }
 

@@ -37,6 +37,9 @@ void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8
 // fast one, runtime/graph/heads.cc picks it). Rows [row0, …) of an [H][W][C] map at `in`.
 void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
                            const float* bias, int64_t y0, int64_t y1, float* out);
+// The heads' 3×3 im2col (heads::im2col3x3_f32's definition; the same [H][W][C] band layout).
+void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, int stride, int64_t Wo,
+                   int64_t p0, int64_t n, bool relu_first, float* col);
 // The bf16 Linear has two tiles (gemm_bf16_avx512.cc): native vdpbf16ps, and bf16 widened
 // into the fp32 FMA tile (gemm_avx512.cc). linear_bf16 runs bf16_tile(): chosen once by a
 // measured issue rate (kAuto: not chosen yet, measure on the next call), or forced.
