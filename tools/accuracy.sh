@@ -26,6 +26,7 @@ scenes=${ACC_SCENES:-40}
 data=${ACC_DATA:-$build/train/data}
 if [ ! -d "$data/heldout" ]; then
   echo "accuracy: writing synthetic drives to $data (dt-synth)"
+  mkdir -p "$(dirname "$data")"  # dt-synth makes its output directory, not the parents
   "$build/bin/dt-synth" --seed 1 --scenes 400 --frames 1 -o "$data"
 fi
 # The first 8 training samples (a glob, not `ls | head`: under pipefail head's early exit
