@@ -124,6 +124,39 @@ void resize_bilinear_rows_f32(const float* in, int64_t h, int64_t w, int64_t C, 
   }
 }
 
+// The taps and weights are computed here, in the baseline build, exactly as the reference
+// computes them (a vector file would contract them into FMAs); the x86-avx512 kernel blends
+// the four source pixels of a chunk of output pixels per row.
+void resize_bilinear_rows(const kern::KernelSet& ks, const float* in, int64_t h, int64_t w, int64_t C, int64_t H,
+                          int64_t W, int64_t y0, int64_t y1, float* out) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels()) {
+    constexpr int64_t kChunk = 64;  // output pixels of a row whose taps are computed at once
+    int64_t x0s[kChunk], x1s[kChunk];
+    float lxs[kChunk], wt[4][kChunk];
+    for (int64_t xc = 0; xc < W; xc += kChunk) {
+      const int64_t n = W - xc < kChunk ? W - xc : kChunk;
+      for (int64_t i = 0; i < n; ++i) linear_tap(w, W, xc + i, &x0s[i], &x1s[i], &lxs[i]);
+      for (int64_t y = y0; y < y1; ++y) {
+        int64_t a0, a1;
+        float ly;
+        linear_tap(h, H, y, &a0, &a1, &ly);
+        for (int64_t i = 0; i < n; ++i) {
+          const float lx = lxs[i];
+          wt[0][i] = (1.0f - ly) * (1.0f - lx), wt[1][i] = (1.0f - ly) * lx;
+          wt[2][i] = ly * (1.0f - lx), wt[3][i] = ly * lx;
+        }
+        kern::avx512::bilinear_blend_row_f32(in + a0 * w * C, in + a1 * w * C, C, x0s, x1s, wt[0], wt[1], wt[2], wt[3],
+                                             n, out + ((y - y0) * W + xc) * C);
+      }
+    }
+    return;
+  }
+#endif
+  (void)ks;
+  resize_bilinear_rows_f32(in, h, w, C, H, W, y0, y1, out);
+}
+
 void upsample2x2_scatter_f32(const float* rows, int64_t n_rows, int64_t w, int64_t C, float* out) {
   const int64_t Wo = 2 * w;
   for (int64_t r = 0; r < n_rows; ++r)

@@ -59,6 +59,9 @@ void im2col3x3x3_f32(const MapRows& vol_rows, int64_t S, int64_t v0, int64_t n, 
 // Output rows [y0, y1) of the bilinear resize of in [h][w][C] to H×W (align_corners=False).
 void resize_bilinear_rows_f32(const float* in, int64_t h, int64_t w, int64_t C, int64_t H, int64_t W, int64_t y0,
                               int64_t y1, float* out);
+// The same on kernel set ks (x86-avx512 blends with vectors, bit-identical; others run the reference).
+void resize_bilinear_rows(const kern::KernelSet& ks, const float* in, int64_t h, int64_t w, int64_t C, int64_t H,
+                          int64_t W, int64_t y0, int64_t y1, float* out);
 
 // rows [n_rows·w][2·2·C] (input pixel rows r0 … of a w-wide map, Linear row (a·2 + b)·C + c)
 // → out rows 2·r … 2·r + 1 of the 2w-wide output, out[(2r + a − 2·r0)][2j + b][c].

@@ -118,7 +118,7 @@ void upsample_stage(const HeadCtx& ctx, const DeblockW& deblock, const LinearW* 
   for (int64_t r0 = 0; r0 < H; r0 += P.band) {
     const int64_t r1 = std::min(H, r0 + P.band);
     const int64_t a = std::max<int64_t>(0, r0 - halo), b = std::min(H, r1 + halo);
-    heads::resize_bilinear_rows_f32(proj, h, w, C, H, W, a, b, bu);
+    heads::resize_bilinear_rows(*ctx.ks, proj, h, w, C, H, W, a, b, bu);
     const MapRows band{bu, a, b - a, H, W, C};
     const int64_t d0 = std::max<int64_t>(0, r0 - halo + 1), d1 = std::min(H, r1 + halo - 1);
     deblock_rows(ctx, deblock, bu, band, d0, d1, bt, s + P.chunk);
@@ -151,7 +151,7 @@ void run_view_decoder(const HeadCtx& ctx, const ModelConfig& c, const ViewDecode
   float *pa = s + P.pa, *pb = s + P.pb, *pc = s + P.pc;
   rcu(ctx, w.fuse[3].rcu2, s + P.r[3], h[3], wd[3], F, tmp, col, pb);
   ctx.linear(w.fuse[3].out, pb, h[3] * wd[3], F, pc, F);
-  heads::resize_bilinear_rows_f32(pc, h[3], wd[3], F, h[2], wd[2], 0, h[2], pa);
+  heads::resize_bilinear_rows(*ctx.ks, pc, h[3], wd[3], F, h[2], wd[2], 0, h[2], pa);
   for (int l = 2; l >= 0; --l) {
     const int64_t n = h[l] * wd[l];
     rcu(ctx, w.fuse[l].rcu1, s + P.r[l], h[l], wd[l], F, tmp, col, pb);
@@ -159,7 +159,7 @@ void run_view_decoder(const HeadCtx& ctx, const ModelConfig& c, const ViewDecode
     rcu(ctx, w.fuse[l].rcu2, pa, h[l], wd[l], F, tmp, col, pb);
     ctx.linear(w.fuse[l].out, pb, n, F, pc, F);
     const int64_t ht = l > 0 ? h[l - 1] : 2 * h[0], wt = l > 0 ? wd[l - 1] : 2 * wd[0];
-    heads::resize_bilinear_rows_f32(pc, h[l], wd[l], F, ht, wt, 0, ht, pa);
+    heads::resize_bilinear_rows(*ctx.ks, pc, h[l], wd[l], F, ht, wt, 0, ht, pa);
   }
   // Progressive ×2 upsampling from stride 8: a 1×1 projection, bilinear ×2, deblocking.
   int64_t hc = 2 * h[0], wc = 2 * wd[0];

@@ -192,6 +192,39 @@ TEST(Heads, BilinearResizeIsPyTorchsAlignCornersFalse) {
   EXPECT_EQ(same, src);
 }
 
+// Every set's bilinear resize against the reference, bit for bit: ×2 (the heads' case), odd
+// and shrinking sizes, the identity, widths past one tap chunk (64 pixels), channel counts
+// around the vector width, a band of rows, NaN and inf in the source, misaligned pointers.
+TEST(Heads, BilinearResizeEveryKernelSetIsBitIdenticalToTheReference) {
+  const kern::KernelSet* sets[8];
+  const int n_sets = kern::available_kernels(sets, 8);
+  struct Case {
+    int64_t h, w, C, H, W, y0, y1;
+  };
+  const Case cases[] = {{4, 6, 16, 8, 12, 0, 8},   {3, 5, 17, 7, 11, 2, 6}, {5, 40, 32, 10, 80, 0, 10},
+                        {6, 9, 1, 3, 4, 0, 3},     {4, 4, 48, 4, 4, 0, 4},  {2, 70, 15, 4, 140, 1, 3},
+                        {1, 1, 64, 2, 2, 0, 2},    {3, 3, 130, 6, 6, 5, 6}, {4, 4, 8, 8, 8, 3, 3}};
+  uint64_t seed = 90;
+  for (const Case& k : cases)
+    for (int64_t misalign : {0, 1}) {
+      std::vector<float> src = random_floats(misalign + k.h * k.w * k.C, ++seed);
+      src[misalign] = NAN;
+      if (src.size() > static_cast<size_t>(misalign + 2)) src[misalign + 2] = INFINITY;
+      const size_t n_out = static_cast<size_t>((k.y1 - k.y0) * k.W * k.C);
+      std::vector<float> want(n_out + misalign + 1, 7.0f), got(want);
+      heads::resize_bilinear_rows_f32(src.data() + misalign, k.h, k.w, k.C, k.H, k.W, k.y0, k.y1,
+                                      want.data() + misalign);
+      for (int s = 0; s < n_sets; ++s) {
+        std::fill(got.begin(), got.end(), 7.0f);
+        heads::resize_bilinear_rows(*sets[s], src.data() + misalign, k.h, k.w, k.C, k.H, k.W, k.y0, k.y1,
+                                    got.data() + misalign);
+        EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n_out * sizeof(float)))
+            << sets[s]->name << " " << k.h << "x" << k.w << " -> " << k.H << "x" << k.W << " C " << k.C;
+        EXPECT_EQ(got[misalign + n_out], 7.0f) << sets[s]->name << ": wrote past the rows";
+      }
+    }
+}
+
 TEST(Heads, TransposedConvScatterPutsEachLinearRowInItsTwoByTwoBlock) {
   const int64_t rows = 2, w = 3, C = 2;
   const std::vector<float> lin = random_floats(rows * w * 4 * C, 7);

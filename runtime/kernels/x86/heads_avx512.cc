@@ -7,6 +7,8 @@
 //                          skipped where the tap is outside the map), so it is exact.
 //   im2col3x3_f32          the 3×3 convs' Linear input, 16 channels at a time (below); it
 //                          moves values, so it is exact too.
+//   bilinear_blend_row_f32 the bilinear resize's blend of four source pixels: the
+//                          reference's products and adds in its order, no FMA.
 #include "runtime/kernels/x86/avx512_common.h"
 
 #include "runtime/kernels/x86/kernels_x86.h"
@@ -139,6 +141,34 @@ void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t 
         row[ch * 9 + t] = relu_first && !(x > 0.0f) ? 0.0f : x;
       }
     if (++ox == Wo) ox = 0, ++oy;
+  }
+}
+
+namespace {
+// w·s rounded as its own operation: the barrier keeps GCC from contracting it into an FMA
+// with the add that follows (the reference is built without FMA).
+inline __m512 product(__m512 w, __m512 s) {
+  __m512 p = _mm512_mul_ps(w, s);
+  __asm__("" : "+v"(p));
+  return p;
+}
+}  // namespace
+
+void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const int64_t* x0, const int64_t* x1,
+                            const float* w00, const float* w01, const float* w10, const float* w11, int64_t n,
+                            float* out) {
+  for (int64_t i = 0; i < n; ++i) {
+    const float *s00 = r0 + x0[i] * C, *s01 = r0 + x1[i] * C, *s10 = r1 + x0[i] * C, *s11 = r1 + x1[i] * C;
+    const __m512 a = _mm512_set1_ps(w00[i]), b = _mm512_set1_ps(w01[i]), c = _mm512_set1_ps(w10[i]),
+                 d = _mm512_set1_ps(w11[i]);
+    float* o = out + i * C;
+    for (int64_t ch = 0; ch < C; ch += 16) {
+      const __mmask16 m = tail_mask(C - ch);
+      __m512 v = _mm512_add_ps(product(a, _mm512_maskz_loadu_ps(m, s00 + ch)), product(b, _mm512_maskz_loadu_ps(m, s01 + ch)));
+      v = _mm512_add_ps(v, product(c, _mm512_maskz_loadu_ps(m, s10 + ch)));
+      v = _mm512_add_ps(v, product(d, _mm512_maskz_loadu_ps(m, s11 + ch)));
+      _mm512_mask_storeu_ps(o + ch, m, v);
+    }
   }
 }
 

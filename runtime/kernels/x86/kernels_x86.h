@@ -40,6 +40,12 @@ void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, 
 // The heads' 3×3 im2col (heads::im2col3x3_f32's definition; the same [H][W][C] band layout).
 void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, int stride, int64_t Wo,
                    int64_t p0, int64_t n, bool relu_first, float* col);
+// One output row chunk of the heads' bilinear resize (heads::resize_bilinear_rows computes the
+// taps): out[i][c] = ((w00·r0[x0] + w01·r0[x1]) + w10·r1[x0]) + w11·r1[x1], each product
+// rounded (no FMA), as the reference; r0, r1 the two source rows, pixels of C floats.
+void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const int64_t* x0, const int64_t* x1,
+                            const float* w00, const float* w01, const float* w10, const float* w11, int64_t n,
+                            float* out);
 // The bf16 Linear has two tiles (gemm_bf16_avx512.cc): native vdpbf16ps, and bf16 widened
 // into the fp32 FMA tile (gemm_avx512.cc). linear_bf16 runs bf16_tile(): chosen once by a
 // measured issue rate (kAuto: not chosen yet, measure on the next call), or forced.
