@@ -8,7 +8,8 @@
 #   2. the PyTorch reference on the same weights, rig and input, same threads, OpenBLAS
 #      (tools/bench_peer.py; OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE unset for the peer alone);
 #   3. dt-bench on each model file with the peer's JSON (ratios printed in the same run);
-#   4. the Google Benchmark micro benchmarks of the kernels (dt-bench-micro).
+#   4. full mode (tokenize + decoder + heads) in fp32 / bf16 / int8 (FULL=0 skips it);
+#   5. the Google Benchmark micro benchmarks of the kernels (dt-bench-micro).
 #   PRESET=ecu THREADS=2 OUT=BUILD_DIR/bench
 set -euo pipefail
 build=${1:-build}
@@ -104,6 +105,34 @@ for prec in ["fp32", "bf16", "int8"]:
     print(f"  probe during the {prec} run: clock {p.get('clock_ghz', 0):.2f} GHz; (1 thread/all) {ins}"
           + ("" if p.get("plausible", True) else f"  NOTE: {p.get('note', '')}"))
 PY
+# Full mode (issue 13): tokenize + decoder + heads of the same seeded weights in fp32 / bf16 /
+# int8 (model files with the decoder; int8 calibrated on 2 frames), per part, and int8 and
+# bf16 against fp32 in the same run. FULL=0 skips it. Files in OUT/full_*.
+if [ "${FULL:-1}" != 0 ]; then
+  for p in fp32 bf16 int8; do
+    calib=(); [ "$p" = int8 ] && calib=(--calib 2 --rig "$rig")
+    [ -f "$out/${preset}_full_$p.dtm" ] ||
+      "$build/bin/dt-quant" --precision "$p" "${calib[@]}" --threads "$threads" "$out/$preset.safetensors" \
+        -o "$out/${preset}_full_$p.dtm" > /dev/null
+    bench "dt-bench $p, full mode" "$build/bin/dt-bench" --model "$out/${preset}_full_$p.dtm" --rig "$rig" \
+      --mode full --threads "$threads" --frames "$frames" --json "$out/bench_full_$p.json"
+  done
+  echo "== full-mode summary ($preset, $threads thread(s); median s per part; roofline as above; speed-up = fp32 frame / frame)"
+  /usr/bin/python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+runs = {p: json.load(open(f"{out}/bench_full_{p}.json")) for p in ("fp32", "bf16", "int8")}
+print(f"  {'model':5s} {'frame s (min-max)':>22s} {'roofline':>8s} {'tokenize':>9s} {'decoder':>8s} {'heads':>7s} "
+      f"{'speed-up':>8s} {'arena MB':>9s}")
+for p, b in runs.items():
+    f, parts = b["frame"], b["parts"]
+    spread = f"{b['frame_s']:.3f} ({f['min_s']:.3f}-{f['max_s']:.3f})"
+    print(f"  {p:5s} {spread:>22s} {100 * f.get('roofline', 0):7.1f}% {parts['tokenize']['s']:9.3f} "
+          f"{parts['decoder']['s']:8.3f} {parts['heads']['s']:7.3f} {runs['fp32']['frame_s'] / b['frame_s']:7.2f}x "
+          f"{b['arena_bytes'] / 1e6:9.1f}")
+PY
+  echo
+fi
 bench "kernel micro benchmarks (Google Benchmark)" "$build/bin/dt-bench-micro" --benchmark_min_time=0.2 \
   --benchmark_out="$out/micro.json" --benchmark_out_format=json
 

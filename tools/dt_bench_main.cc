@@ -4,7 +4,7 @@
 // with --json.
 //   dt-bench --model M.dtm [--rig RIG.json] [--mode tokenize|full] [--threads N] [--warmup N]
 //            [--frames N | --seconds S] [--kernels auto|NAME] [--bf16-tile auto|vdpbf16ps|widen]
-//            [--peer-json PEER.json] [--json OUT.json]
+//            [--gemm-rows N] [--peer-json PEER.json] [--json OUT.json]
 // Prints: the kernel set; the peak probe (tools/bench/peak_probe.h: asm loops of each
 // multiply-add instruction the CPU has, on 1 and on N threads, as instructions per cycle at
 // the clock measured by a dependent add chain, and as GOP/s); per stage and per frame the
@@ -245,7 +245,7 @@ int main(int argc, char** argv) {
                       "against the measured instruction peak.");
   std::string model_path, rig_path = default_rig_path(), json_path, peer_path, kernels = "auto", bf16_tile = "auto";
   std::string mode_name = "tokenize";
-  int threads = 2, frames = 3, warmup = 1;
+  int threads = 2, frames = 3, warmup = 1, gemm_rows = static_cast<int>(2 * kern::kLinearChunkM);
   double seconds = 0;
   cli.model(&model_path).required();
   cli.rig(&rig_path);
@@ -257,6 +257,8 @@ int main(int argc, char** argv) {
   const CliOpt o_seconds =
       cli.number("--seconds", &seconds, 0.001, 86400.0, "time frames until S seconds have passed (at least one)");
   o_seconds.excludes(o_frames);
+  cli.number("--gemm-rows", &gemm_rows, 1, 1 << 20,
+             "rows per linear_s8 call in the int8 GEMM benchmark (default 128; the ViT block calls it with 64)");
   cli.kernels(&kernels);
   cli.choice("--bf16-tile", &bf16_tile, {"auto", "vdpbf16ps", "widen"},
              "x86-avx512's bf16 Linear tile (auto: chosen by a measured rate; to A/B the two)");
@@ -433,7 +435,7 @@ int main(int argc, char** argv) {
   for (int8_t& v : w) v = static_cast<int8_t>(static_cast<int>(rng.next() % 255) - 127);
   std::vector<int32_t> wsum(N);
   ref::weight_row_sums_s8(w.data(), N, K, wsum.data());
-  const int64_t step = 2 * kern::kLinearChunkM;
+  const int64_t step = gemm_rows;  // rows per call: each call repacks the weights (docs/performance.md)
   std::vector<Aligned> packs;
   for (int t = 0; t < threads; ++t) packs.emplace_back(kern::linear_pack_bytes(K));
   // On a loaded machine the wall time also counts the time the thread waited for a core;
@@ -471,9 +473,10 @@ int main(int argc, char** argv) {
   const double g1 = gemm(1), gT = threads > 1 ? gemm(threads) : g1;
   const double gemm_frac1 = roof.fraction("int8 GEMM, 1 thread", g1 / 1e9, "int8", false);
   const double gemm_fracT = roof.fraction("int8 GEMM, all threads", gT / 1e9, "int8", true);
-  std::printf("\nint8 GEMM %lldx%lldx%lld (ViT fc1, quantise+pack+epilogue included): %.1f GOP/s on 1 thread "
-              "(%.1f%% of the int8 peak), %.1f GOP/s on %d (%.1f%%)\n",
-              static_cast<long long>(M), static_cast<long long>(K), static_cast<long long>(N), g1 / 1e9,
+  std::printf("\nint8 GEMM %lldx%lldx%lld (ViT fc1, quantise+pack+epilogue included, %lld rows per call): %.1f GOP/s "
+              "on 1 thread (%.1f%% of the int8 peak), %.1f GOP/s on %d (%.1f%%)\n",
+              static_cast<long long>(M), static_cast<long long>(K), static_cast<long long>(N),
+              static_cast<long long>(step), g1 / 1e9,
               100 * gemm_frac1, gT / 1e9, threads, 100 * gemm_fracT);
   std::printf("  1 thread by its thread CPU time (not counting waits for a core): %.1f GOP/s (%.1f%% of the peak)\n",
               g1_cpu / 1e9, 100 * g1_cpu / 1e9 / roof.probe->ceiling_gops("int8", false));
@@ -596,6 +599,7 @@ int main(int argc, char** argv) {
     j.field("roofline_peak_gops", probe.ceiling_gops(precision, true));
     j.field("arena_bytes", ht.arena.size()).field("weight_bytes", weight_bytes);
     j.field("model_file_bytes", model.file.size).key("int8_gemm").begin_object().field("m", M).field("k", K).field("n", N);
+    j.field("rows_per_call", step);
     j.field("gops_1t", g1 / 1e9).field("gops_1t_thread_cpu", g1_cpu / 1e9).field("gops", gT / 1e9);
     j.field("frac_of_vnni_peak_1t", gemm_frac1);
     j.field("frac_of_vnni_peak", gemm_fracT).end_object().field("msda_ca_pass_s", msda_s);

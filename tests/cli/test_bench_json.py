@@ -11,7 +11,8 @@ and the relations every run must keep:
 - every roofline fraction of a figure that does work is in (0, 1] unless probe_suspect is
   set (then the figures above the peak are reported, not failed: the probe under-read on a
   loaded machine), and a fraction above 1 always sets probe_suspect;
-- --seconds times at least one frame;
+- --seconds times at least one frame; --gemm-rows sets the GEMM benchmark's rows per call
+  (int8_gemm.rows_per_call, default 128);
 - `mode` is "tokenize" by default; --mode full (on the first model, which must hold the
   decoder's tensors: tiny, one frame) adds per-stage rows for the decoder blocks and every
   head, each doing work (GOP/s > 0) with its spread, and `parts` (tokenize, decoder, heads)
@@ -111,5 +112,12 @@ with tempfile.TemporaryDirectory() as work:
         check(f"{name}: full mode roofline fractions in (0, 1]", not bad, str(bad))
     rc, d, err = bench(MODELS[0], f"{work}/s.json", "--seconds", "0.001", "--warmup", "0")
     check("--seconds 0.001 times at least one frame", rc == 0 and d is not None and d["frames"] >= 1,
+          f"exit {rc}: {err.strip()[-300:]}")
+    if d is not None:
+        check("the int8 GEMM's rows per call default to 128", d["int8_gemm"].get("rows_per_call") == 128,
+              str(d["int8_gemm"]))
+    rc, d, err = bench(MODELS[0], f"{work}/g.json", "--frames", "1", "--warmup", "0", "--gemm-rows", "64")
+    check("--gemm-rows 64: the int8 GEMM runs 64 rows per call",
+          rc == 0 and d is not None and d["int8_gemm"].get("rows_per_call") == 64 and d["int8_gemm"]["gops_1t"] > 0,
           f"exit {rc}: {err.strip()[-300:]}")
 sys.exit(finish("dt-bench JSON"))
