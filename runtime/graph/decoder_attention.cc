@@ -17,6 +17,21 @@ size_t masked_attention_gemm_scratch_bytes(int64_t max_q_tile, int64_t max_k_til
 }
 
 namespace {
+// What a query tile's row of the summary allows: a mixed tile (then the scalar kernel runs
+// it), and how many keys its all-tiles hold.
+struct RowKeys {
+  bool mixed = false;
+  int64_t allowed = 0;
+};
+RowKeys row_keys(const ref::MaskTiles& t, const uint8_t* row) {
+  RowKeys r;
+  for (int32_t kt = 0; kt < t.n_kt; ++kt) {
+    r.mixed = r.mixed || row[kt] == ref::kTileMixed;
+    if (row[kt] == ref::kTileAll) r.allowed += t.k_start[kt + 1] - t.k_start[kt];
+  }
+  return r;
+}
+
 int64_t largest_tile(const int32_t* start, int32_t n_tiles) {
   int64_t mx = 0;
   for (int32_t i = 0; i < n_tiles; ++i) mx = start[i + 1] - start[i] > mx ? start[i + 1] - start[i] : mx;
@@ -44,13 +59,9 @@ void masked_attention_gemm_f32(const kern::KernelSet& ks, const float* q, int64_
   for (int32_t qt = qt_begin; qt < qt_end; ++qt) {
     const int64_t r0 = t.q_start[qt], m = t.q_start[qt + 1] - r0;
     const uint8_t* row = t.summary + static_cast<int64_t>(qt) * t.n_kt;
-    bool mixed = false;
-    int64_t n = 0;  // allowed keys
-    for (int32_t kt = 0; kt < t.n_kt; ++kt) {
-      mixed = mixed || row[kt] == ref::kTileMixed;
-      if (row[kt] == ref::kTileAll) n += t.k_start[kt + 1] - t.k_start[kt];
-    }
-    if (mixed) {  // not the decoder's case: the scalar kernel reads the mask
+    const RowKeys keys = row_keys(t, row);
+    const int64_t n = keys.allowed;
+    if (keys.mixed) {  // not the decoder's case: the scalar kernel reads the mask
       ref::masked_attention_tiled_f32(q, ldq, k, ldk, v, ldv, hd, scale, t, qt, qt + 1, ref_scratch, out, ldo);
       continue;
     }
@@ -180,13 +191,9 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
   for (int32_t qt = qt_begin; qt < qt_end; ++qt) {
     const int64_t r0 = t.q_start[qt], r1 = t.q_start[qt + 1];
     const uint8_t* row = t.summary + static_cast<int64_t>(qt) * t.n_kt;
-    bool mixed = false;
-    int64_t n = 0;  // allowed keys
-    for (int32_t kt = 0; kt < t.n_kt; ++kt) {
-      mixed = mixed || row[kt] == ref::kTileMixed;
-      if (row[kt] == ref::kTileAll) n += t.k_start[kt + 1] - t.k_start[kt];
-    }
-    if (mixed) {  // not the decoder's case: the scalar kernel reads the mask
+    const RowKeys keys = row_keys(t, row);
+    const int64_t n = keys.allowed;
+    if (keys.mixed) {  // not the decoder's case: the scalar kernel reads the mask
       ref::masked_attention_s8(q, ldq, k, ldk, v, ldv, hd, scale, t, qt, qt + 1, l.s, out, ldo);
       continue;
     }
@@ -221,12 +228,7 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
       ks.exp_rows_f32(l.s, m, n, n, scale);
       ks.linear_s8(l.s, m, n, n, 1.0f / 127.0f, l.vg, l.deq_v, l.vsum, nullptr, hd + 1, l.o, hd + 1, kern::Act::kNone,
                    nullptr, 0.0f, l.pack);
-      for (int64_t i = 0; i < m; ++i) {
-        const float* o = l.o + i * (hd + 1);
-        float* y = out + (b0 + i) * ldo;
-        const float inv = o[hd] > 0.0f ? 1.0f / o[hd] : 0.0f;
-        for (int64_t d = 0; d < hd; ++d) y[d] = o[hd] > 0.0f ? o[d] * inv : 0.0f;
-      }
+      ref::divide_by_weight_sum(l.o, m, hd, out + b0 * ldo, ldo);
     }
   }
 }

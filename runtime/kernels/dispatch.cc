@@ -225,12 +225,7 @@ void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float*
     ks.exp_rows_f32(l.s, m, nk, nk, scale);
     ks.linear_s8(l.s, m, nk, nk, 1.0f / 127.0f, l.vq, l.deq_v, l.vsum, nullptr, hd + 1, l.o, hd + 1, Act::kNone,
                  nullptr, 0.0f, l.pack);
-    for (int64_t i = 0; i < m; ++i) {
-      const float* o = l.o + i * (hd + 1);
-      float* y = out + (b0 + i) * ldo;
-      const float inv = o[hd] > 0.0f ? 1.0f / o[hd] : 0.0f;
-      for (int64_t d = 0; d < hd; ++d) y[d] = o[hd] > 0.0f ? o[d] * inv : 0.0f;
-    }
+    ref::divide_by_weight_sum(l.o, m, hd, out + b0 * ldo, ldo);
   }
 }
 

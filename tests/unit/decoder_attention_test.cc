@@ -53,20 +53,28 @@ float compare(const kern::KernelSet& ks, const ref::MaskTiles& t, int64_t D, int
   return err;  // |v| is N(0, 1): max|v| ≈ 5
 }
 
+// The decoder's tile schedule for a preset on the nuscenes6 rig (tiles of 64).
+struct DecoderSchedule {
+  ModelConfig c;
+  std::vector<uint8_t> vis;
+  Aligned storage;
+  DecoderTiles dt;
+  explicit DecoderSchedule(const char* preset) : storage((preset_config(preset, &c), decoder_tiles_bytes(c, 64))) {
+    Rig rig;
+    EXPECT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &rig).ok());
+    vis.resize(static_cast<size_t>(c.n_cams) * kSceneTokens);
+    compute_token_visibility(c, rig, vis.data());
+    build_decoder_tiles(c, vis.data(), 64, storage.p, &dt);
+  }
+};
+
 TEST(DecoderAttention, GemmPathMatchesTheScalarKernelOnTheDecoderSchedule) {
-  Rig rig;
-  ASSERT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &rig).ok());
   const kern::KernelSet* sets[kern::kMaxKernelSets];
   const int n_sets = kern::available_kernels(sets, kern::kMaxKernelSets);
   for (const char* name : {"tiny", "ecu"}) {
-    ModelConfig c;
-    ASSERT_TRUE(preset_config(name, &c));
-    std::vector<uint8_t> vis(static_cast<size_t>(c.n_cams) * kSceneTokens);
-    compute_token_visibility(c, rig, vis.data());
-    Aligned storage(decoder_tiles_bytes(c, 64));
-    DecoderTiles dt;
-    build_decoder_tiles(c, vis.data(), 64, storage.p, &dt);
-    const int64_t D = c.dec_dim, hd = D / c.dec_heads;
+    const DecoderSchedule sch(name);
+    const DecoderTiles& dt = sch.dt;
+    const int64_t D = sch.c.dec_dim, hd = D / sch.c.dec_heads;
     // tiny: every kernel set, 4 heads; ecu (the benchmark's shape): the best set, one head.
     for (int i = name[0] == 't' ? 0 : n_sets - 1; i < n_sets; ++i) {
       const float err = compare(*sets[i], dt.mask_tiles(), D, hd, name[0] == 't' ? 4 : 1, 7, dt.max_tile, dt.max_tile);
@@ -76,30 +84,40 @@ TEST(DecoderAttention, GemmPathMatchesTheScalarKernelOnTheDecoderSchedule) {
   }
 }
 
+// Uniform tiles of `tile` tokens over a block-structured T×T mask: the first query tile sees
+// nothing; keys 48…95 are none / all blocks; keys from 150 on are random (mixed tiles).
+struct BlockMaskTiles {
+  std::vector<uint8_t> mask, summary;
+  std::vector<int32_t> start;
+  ref::MaskTiles t;
+  int64_t counts[3] = {0, 0, 0};
+  BlockMaskTiles(int64_t T, int64_t tile) : mask(static_cast<size_t>(T * T)) {
+    std::mt19937 rng(3);
+    for (int64_t i = 0; i < T; ++i)
+      for (int64_t j = 0; j < T; ++j) {
+        uint8_t m = 1;
+        if (i < tile) m = 0;
+        else if (j >= 48 && j < 96) m = i < 120 ? 0 : 1;
+        else if (j >= 150) m = static_cast<uint8_t>(rng() & 1);
+        mask[static_cast<size_t>(i * T + j)] = m;
+      }
+    start.resize(static_cast<size_t>(ref::tiles_for(T, tile) + 1));
+    t.nq = t.nk = T;
+    t.n_qt = t.n_kt = ref::uniform_tile_starts(T, tile, start.data());
+    t.q_start = t.k_start = start.data();
+    summary.resize(static_cast<size_t>(t.n_qt * t.n_kt));
+    ref::summarize_mask_tiles(mask.data(), T, start.data(), t.n_qt, start.data(), t.n_kt, summary.data(), counts);
+    t.summary = summary.data(), t.mask = mask.data(), t.ld_mask = T;
+  }
+};
+
 // Uniform tiles over a block-structured mask: none, all and mixed tiles, and a query tile
 // that sees nothing.
 TEST(DecoderAttention, MixedTilesFallBackAndEmptyRowsGiveZeros) {
   const int64_t T = 200, D = 32, hd = 16, tile = 24;
-  std::vector<uint8_t> mask(static_cast<size_t>(T * T));
-  std::mt19937 rng(3);
-  for (int64_t i = 0; i < T; ++i)
-    for (int64_t j = 0; j < T; ++j) {
-      uint8_t m = 1;
-      if (i < 24) m = 0;                                        // the first query tile sees nothing
-      else if (j >= 48 && j < 96) m = i < 120 ? 0 : 1;          // none / all blocks
-      else if (j >= 150) m = static_cast<uint8_t>(rng() & 1);   // mixed
-      mask[static_cast<size_t>(i * T + j)] = m;
-    }
-  std::vector<int32_t> st(static_cast<size_t>(ref::tiles_for(T, tile) + 1));
-  ref::MaskTiles t;
-  t.nq = t.nk = T;
-  t.n_qt = t.n_kt = ref::uniform_tile_starts(T, tile, st.data());
-  t.q_start = t.k_start = st.data();
-  std::vector<uint8_t> sum(static_cast<size_t>(t.n_qt * t.n_kt));
-  int64_t counts[3];
-  ref::summarize_mask_tiles(mask.data(), T, st.data(), t.n_qt, st.data(), t.n_kt, sum.data(), counts);
-  ASSERT_GT(counts[ref::kTileMixed], 0);
-  t.summary = sum.data(), t.mask = mask.data(), t.ld_mask = T;
+  const BlockMaskTiles b(T, tile);
+  const ref::MaskTiles& t = b.t;
+  ASSERT_GT(b.counts[ref::kTileMixed], 0);
   const kern::KernelSet* sets[kern::kMaxKernelSets];
   const int n_sets = kern::available_kernels(sets, kern::kMaxKernelSets);
   for (int i = 0; i < n_sets; ++i) EXPECT_LT(compare(*sets[i], t, D, hd, 2, 9, tile, tile), 5e-5f) << sets[i]->name;
@@ -234,18 +252,11 @@ TEST(DecoderAttentionS8, AllAllowedIsTheVitInt8Head) {
 // groups, and view tokens — which keeps the scalar definition's T² work small under qemu),
 // and the int8 definition close to the fp32 kernel on the same tiles.
 TEST(DecoderAttentionS8, GemmPathMatchesTheDefinitionOnTheDecoderSchedule) {
-  Rig rig;
-  ASSERT_TRUE(load_rig_file("firmware/rigs/nuscenes6.json", &rig).ok());
   for (const char* name : {"tiny", "ecu"}) {
-    ModelConfig c;
-    ASSERT_TRUE(preset_config(name, &c));
-    std::vector<uint8_t> vis(static_cast<size_t>(c.n_cams) * kSceneTokens);
-    compute_token_visibility(c, rig, vis.data());
-    Aligned storage(decoder_tiles_bytes(c, 64));
-    DecoderTiles dt;
-    build_decoder_tiles(c, vis.data(), 64, storage.p, &dt);
+    const DecoderSchedule sch(name);
+    const DecoderTiles& dt = sch.dt;
     const ref::MaskTiles t = dt.mask_tiles();
-    const int64_t D = c.dec_dim, hd = D / c.dec_heads, T = t.nq;
+    const int64_t D = sch.c.dec_dim, hd = D / sch.c.dec_heads, T = t.nq;
     const bool tiny = name[0] == 't';
     const int heads = tiny ? 4 : 1;
     const std::vector<QtRange> qts = tiny ? whole(t) : std::vector<QtRange>{{0, 8}, {t.n_qt - 8, t.n_qt}};
@@ -267,26 +278,9 @@ TEST(DecoderAttentionS8, GemmPathMatchesTheDefinitionOnTheDecoderSchedule) {
 TEST(DecoderAttentionS8, MixedTilesEmptyRowsAndLargeTiles) {
   for (int64_t tile : {24, 100}) {
     const int64_t T = 203, D = 32, hd = 16;
-    std::vector<uint8_t> mask(static_cast<size_t>(T * T));
-    std::mt19937 rng(3);
-    for (int64_t i = 0; i < T; ++i)
-      for (int64_t j = 0; j < T; ++j) {
-        uint8_t m = 1;
-        if (i < tile) m = 0;                                    // the first query tile sees nothing
-        else if (j >= 48 && j < 96) m = i < 120 ? 0 : 1;        // none / all blocks
-        else if (j >= 150) m = static_cast<uint8_t>(rng() & 1);  // mixed
-        mask[static_cast<size_t>(i * T + j)] = m;
-      }
-    std::vector<int32_t> st(static_cast<size_t>(ref::tiles_for(T, tile) + 1));
-    ref::MaskTiles t;
-    t.nq = t.nk = T;
-    t.n_qt = t.n_kt = ref::uniform_tile_starts(T, tile, st.data());
-    t.q_start = t.k_start = st.data();
-    std::vector<uint8_t> sum(static_cast<size_t>(t.n_qt * t.n_kt));
-    int64_t counts[3];
-    ref::summarize_mask_tiles(mask.data(), T, st.data(), t.n_qt, st.data(), t.n_kt, sum.data(), counts);
-    ASSERT_GT(counts[ref::kTileMixed], 0);
-    t.summary = sum.data(), t.mask = mask.data(), t.ld_mask = T;
+    const BlockMaskTiles b(T, tile);
+    const ref::MaskTiles& t = b.t;
+    ASSERT_GT(b.counts[ref::kTileMixed], 0);
     const std::vector<float> qkv = random_qkv(T, D, 13);
     std::vector<float> want;
     expect_gemm_s8_matches_ref(t, whole(t), qkv, D, hd, 2, tile, &want);

@@ -36,6 +36,22 @@ void quantize_value_channels_s8(const float* v, int64_t ldv, int64_t nk, int64_t
   }
 }
 
+float query_block_scale_s8(const float* q, int64_t ldq, int64_t rows, int64_t hd) {
+  float mx = 0.0f;
+  for (int64_t i = 0; i < rows; ++i)
+    for (int64_t d = 0; d < hd; ++d) mx = std::fabs(q[i * ldq + d]) > mx ? std::fabs(q[i * ldq + d]) : mx;
+  return mx > 0.0f ? mx / 127.0f : 1.0f;
+}
+
+void divide_by_weight_sum(const float* o, int64_t rows, int64_t hd, float* out, int64_t ldo) {
+  for (int64_t i = 0; i < rows; ++i) {
+    const float* r = o + i * (hd + 1);
+    float* y = out + i * ldo;
+    const float inv = r[hd] > 0.0f ? 1.0f / r[hd] : 0.0f;
+    for (int64_t d = 0; d < hd; ++d) y[d] = r[hd] > 0.0f ? r[d] * inv : 0.0f;
+  }
+}
+
 void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
                        int64_t nq, int64_t nk, int64_t hd, float scale, float* scratch, float* out, int64_t ldo) {
   float* e = scratch;                                   // [nk] one row of scores / exponentials
@@ -51,10 +67,7 @@ void attention_head_s8(const float* q, int64_t ldq, const float* k, int64_t ldk,
   const float e_inv = 1.0f / (1.0f / 127.0f);  // as linear_s8 computes 1/in_scale for in_scale = 1/127
   for (int64_t b0 = 0; b0 < nq; b0 += kAttnBlockS8) {
     const int64_t b1 = nq - b0 < kAttnBlockS8 ? nq : b0 + kAttnBlockS8;
-    float mx = 0.0f;
-    for (int64_t i = b0; i < b1; ++i)
-      for (int64_t d = 0; d < hd; ++d) mx = std::fabs(q[i * ldq + d]) > mx ? std::fabs(q[i * ldq + d]) : mx;
-    const float sq = mx > 0.0f ? mx / 127.0f : 1.0f;
+    const float sq = query_block_scale_s8(q + b0 * ldq, ldq, b1 - b0, hd);
     const float q_inv = 1.0f / sq;
     for (int64_t i = b0; i < b1; ++i) {
       for (int64_t j = 0; j < nk; ++j) {

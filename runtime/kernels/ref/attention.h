@@ -24,6 +24,14 @@ void attention_head_f32(const float* q, int64_t ldq, const float* k, int64_t ldk
 // or value channel has scale 0 and q 0.) scratch: 2·nk + hd + ⌈nk·hd/2⌉ floats.
 constexpr int64_t kAttnBlockS8 = 64;
 
+// The queries' int8 scale of one block of the int8 attentions: max|q| / 127 over `rows` rows
+// of hd, 1 when all are 0.
+float query_block_scale_s8(const float* q, int64_t ldq, int64_t rows, int64_t hd);
+
+// The int8 attentions' last step, from P·[V | 1]: o holds `rows` rows of hd + 1 floats whose
+// last is Σ pq; out[i][d] = o[i][d] · (1 / o[i][hd]), zeros when Σ pq ≤ 0.
+void divide_by_weight_sum(const float* o, int64_t rows, int64_t hd, float* out, int64_t ldo);
+
 // The values' per-channel int8 of the int8 attentions: sv[d] = max_j|v_jd|/127 over the nk
 // rows of v, vq(j, d) = quantize_s8(v_jd / sv[d]) stored at vq[j·sj + d·sd] (sj = hd, sd = 1
 // keeps v's layout; sj = 1, sd = nk stores it transposed). An all-zero channel: sv 0, q 0.

@@ -162,10 +162,7 @@ void masked_attention_s8(const float* q, int64_t ldq, const float* k, int64_t ld
     const int64_t r0 = t.q_start[qt], r1 = t.q_start[qt + 1];
     for (int64_t b0 = r0; b0 < r1; b0 += kAttnBlockS8) {
       const int64_t b1 = r1 - b0 < kAttnBlockS8 ? r1 : b0 + kAttnBlockS8;
-      float mx = 0.0f;
-      for (int64_t i = b0; i < b1; ++i)
-        for (int64_t d = 0; d < hd; ++d) mx = std::fabs(q[i * ldq + d]) > mx ? std::fabs(q[i * ldq + d]) : mx;
-      const float sq = mx > 0.0f ? mx / 127.0f : 1.0f;
+      const float sq = query_block_scale_s8(q + b0 * ldq, ldq, b1 - b0, hd);
       const float q_inv = 1.0f / sq;
       for (int64_t i = b0; i < b1; ++i) {
         float* o = out + i * ldo;
