@@ -32,6 +32,30 @@ RowKeys row_keys(const ref::MaskTiles& t, const uint8_t* row) {
   return r;
 }
 
+// Calls fn(c0, nc, col) for each run of consecutive all-tiles in a row of the summary: keys
+// [c0, c0 + nc), which land at column `col` when the runs are laid side by side.
+template <typename Fn>
+void for_each_allowed_run(const ref::MaskTiles& t, const uint8_t* row, Fn fn) {
+  int64_t col = 0;
+  for (int32_t kt = 0; kt < t.n_kt;) {
+    if (row[kt] != ref::kTileAll) {
+      ++kt;
+      continue;
+    }
+    int32_t end = kt;
+    while (end < t.n_kt && row[end] == ref::kTileAll) ++end;
+    const int64_t c0 = t.k_start[kt], nc = t.k_start[end] - c0;
+    fn(c0, nc, col);
+    col += nc;
+    kt = end;
+  }
+}
+
+void zero_rows(float* out, int64_t ldo, int64_t r0, int64_t r1, int64_t hd) {
+  for (int64_t i = r0; i < r1; ++i)
+    for (int64_t d = 0; d < hd; ++d) out[i * ldo + d] = 0.0f;
+}
+
 int64_t largest_tile(const int32_t* start, int32_t n_tiles) {
   int64_t mx = 0;
   for (int32_t i = 0; i < n_tiles; ++i) mx = start[i + 1] - start[i] > mx ? start[i + 1] - start[i] : mx;
@@ -65,43 +89,26 @@ void masked_attention_gemm_f32(const kern::KernelSet& ks, const float* q, int64_
       ref::masked_attention_tiled_f32(q, ldq, k, ldk, v, ldv, hd, scale, t, qt, qt + 1, ref_scratch, out, ldo);
       continue;
     }
-    float* o = out + r0 * ldo;
     if (n == 0) {
-      for (int64_t i = 0; i < m; ++i)
-        for (int64_t d = 0; d < hd; ++d) o[i * ldo + d] = 0.0f;
+      zero_rows(out, ldo, r0, r0 + m, hd);
       continue;
     }
+    float* o = out + r0 * ldo;
     // Scores of the allowed runs, side by side in s [m][n].
-    int64_t col = 0;
-    for (int32_t kt = 0; kt < t.n_kt;) {
-      if (row[kt] != ref::kTileAll) { ++kt; continue; }
-      int32_t end = kt;
-      while (end < t.n_kt && row[end] == ref::kTileAll) ++end;
-      const int64_t c0 = t.k_start[kt], nc = t.k_start[end] - c0;
+    for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
       ks.linear_f32(q + r0 * ldq, m, hd, ldq, k + c0 * ldk, ldk, nullptr, nc, s + col, n, kern::Act::kNone, pack);
-      col += nc;
-      kt = end;
-    }
+    });
     ks.softmax_f32(s, m, n, n, scale);
-    // O = Σ_runs P_run · V_run.
-    col = 0;
-    bool first = true;
-    for (int32_t kt = 0; kt < t.n_kt;) {
-      if (row[kt] != ref::kTileAll) { ++kt; continue; }
-      int32_t end = kt;
-      while (end < t.n_kt && row[end] == ref::kTileAll) ++end;
-      const int64_t c0 = t.k_start[kt], nc = t.k_start[end] - c0;
-      // P_run [m][nc] · V_run = P_run · (Vᵀ[:, c0:c0+nc])ᵀ: a Linear with Vᵀ's rows as weights.
-      if (first) {
-        ks.linear_f32(s + col, m, nc, n, vt + c0, t.nk, nullptr, hd, o, ldo, kern::Act::kNone, pack);
-        first = false;
-      } else {
-        ks.linear_f32(s + col, m, nc, n, vt + c0, t.nk, nullptr, hd, pv, hd, kern::Act::kNone, pack);
-        for (int64_t i = 0; i < m; ++i) ks.add_f32(o + i * ldo, pv + i * hd, o + i * ldo, hd);
+    // O = Σ_runs P_run · V_run: P_run [m][nc] · V_run = P_run · (Vᵀ[:, c0:c0+nc])ᵀ, a Linear
+    // with Vᵀ's rows as weights; the first run writes o, the others add to it.
+    for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
+      if (col == 0) {
+        ks.linear_f32(s, m, nc, n, vt + c0, t.nk, nullptr, hd, o, ldo, kern::Act::kNone, pack);
+        return;
       }
-      col += nc;
-      kt = end;
-    }
+      ks.linear_f32(s + col, m, nc, n, vt + c0, t.nk, nullptr, hd, pv, hd, kern::Act::kNone, pack);
+      for (int64_t i = 0; i < m; ++i) ks.add_f32(o + i * ldo, pv + i * hd, o + i * ldo, hd);
+    });
   }
 }
 
@@ -150,21 +157,12 @@ MaskedS8Scratch masked_s8_layout(void* base, int64_t max_q_tile, int64_t nk, int
   return l;
 }
 
-void zero_rows(float* out, int64_t ldo, int64_t r0, int64_t r1, int64_t hd) {
-  for (int64_t i = r0; i < r1; ++i)
-    for (int64_t d = 0; d < hd; ++d) out[i * ldo + d] = 0.0f;
-}
-
 // The allowed columns of Vᵀ for one row of the summary, side by side, and a row of ones.
 void gather_allowed_values(const MaskedS8Scratch& l, const ref::MaskTiles& t, const uint8_t* row, int64_t hd,
                            int64_t n) {
-  int64_t col = 0;
-  for (int32_t kt = 0; kt < t.n_kt; ++kt) {
-    if (row[kt] != ref::kTileAll) continue;
-    const int64_t c0 = t.k_start[kt], nc = t.k_start[kt + 1] - c0;
+  for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
     for (int64_t d = 0; d < hd; ++d) std::memcpy(l.vg + d * n + col, l.vq + d * t.nk + c0, static_cast<size_t>(nc));
-    col += nc;
-  }
+  });
   std::memset(l.vg + hd * n, 1, static_cast<size_t>(n));
   ref::weight_row_sums_s8(l.vg, hd + 1, n, l.vsum);
 }
@@ -185,6 +183,8 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
   const MaskedS8Scratch l = masked_s8_layout(scratch, largest_tile(t.q_start, t.n_qt), nk, hd);
   ks.quantize_rows_s8(k, nk, hd, ldk, l.kq, hd, l.sk);
   ref::weight_row_sums_s8(l.kq, nk, hd, l.ksum);
+  // Straight into Vᵀ's int8 (kern::attention_s8 transposes to fp32 first; that is T·hd more
+  // floats of scratch here).
   ref::quantize_value_channels_s8(v, ldv, nk, hd, l.vq, 1, nk, l.deq_v);
   l.deq_v[hd] = 1.0f;
   const uint8_t* gathered = nullptr;  // the summary row whose allowed values vg holds
@@ -209,22 +209,13 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
     for (int64_t b0 = r0; b0 < r1; b0 += ref::kAttnBlockS8) {
       const int64_t m = r1 - b0 < ref::kAttnBlockS8 ? r1 - b0 : ref::kAttnBlockS8;
       const float* qb = q + b0 * ldq;
-      ks.quantize_rows_s8(qb, m, hd, ldq, nullptr, 0, l.qs);
-      float sq = 0.0f;
-      for (int64_t i = 0; i < m; ++i) sq = l.qs[i] > sq ? l.qs[i] : sq;
-      if (!(sq > 0.0f)) sq = 1.0f;
-      int64_t col = 0;  // S = Q·Kᵀ over the allowed runs, side by side in s [m][n]
-      for (int32_t kt = 0; kt < t.n_kt;) {
-        if (row[kt] != ref::kTileAll) { ++kt; continue; }
-        int32_t end = kt;
-        while (end < t.n_kt && row[end] == ref::kTileAll) ++end;
-        const int64_t c0 = t.k_start[kt], nc = t.k_start[end] - c0;
+      const float sq = kern::query_block_scale_s8(ks, qb, ldq, m, hd, l.qs);
+      // S = Q·Kᵀ over the allowed runs, side by side in s [m][n].
+      for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
         for (int64_t j = 0; j < nc; ++j) l.deq_s[col + j] = sq * l.sk[c0 + j];
         ks.linear_s8(qb, m, hd, ldq, sq, l.kq + c0 * hd, l.deq_s + col, l.ksum + c0, nullptr, nc, l.s + col, n,
                      kern::Act::kNone, nullptr, 0.0f, l.pack);
-        col += nc;
-        kt = end;
-      }
+      });
       ks.exp_rows_f32(l.s, m, n, n, scale);
       ks.linear_s8(l.s, m, n, n, 1.0f / 127.0f, l.vg, l.deq_v, l.vsum, nullptr, hd + 1, l.o, hd + 1, kern::Act::kNone,
                    nullptr, 0.0f, l.pack);

@@ -191,6 +191,15 @@ S8AttnScratch s8_attn_layout(void* base, int64_t nk, int64_t hd) {
 
 size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd) { return s8_attn_layout(nullptr, nk, hd).bytes; }
 
+// max over the rows' scales = max|q| / 127, as the reference computes it.
+float query_block_scale_s8(const KernelSet& ks, const float* q, int64_t ldq, int64_t rows, int64_t hd,
+                           float* row_scales) {
+  ks.quantize_rows_s8(q, rows, hd, ldq, nullptr, 0, row_scales);
+  float sq = 0.0f;
+  for (int64_t i = 0; i < rows; ++i) sq = row_scales[i] > sq ? row_scales[i] : sq;
+  return sq > 0.0f ? sq : 1.0f;
+}
+
 // Keys and values are quantised once per head, queries per block of kAttnBlockS8; both
 // products run as int8 Linears (keys' and transposed values' rows are the weights). A row
 // of ones appended to the values makes the second product also return Σ_j pq_ij, the
@@ -216,10 +225,7 @@ void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float*
   for (int64_t b0 = 0; b0 < nq; b0 += B) {
     const int64_t m = nq - b0 < B ? nq - b0 : B;
     const float* qb = q + b0 * ldq;
-    ks.quantize_rows_s8(qb, m, hd, ldq, nullptr, 0, l.qs);
-    float sq = 0.0f;
-    for (int64_t i = 0; i < m; ++i) sq = l.qs[i] > sq ? l.qs[i] : sq;
-    if (!(sq > 0.0f)) sq = 1.0f;
+    const float sq = query_block_scale_s8(ks, qb, ldq, m, hd, l.qs);
     for (int64_t j = 0; j < nk; ++j) l.deq_s[j] = sq * l.sk[j];
     ks.linear_s8(qb, m, hd, ldq, sq, l.kq, l.deq_s, l.ksum, nullptr, nk, l.s, nk, Act::kNone, nullptr, 0.0f, l.pack);
     ks.exp_rows_f32(l.s, m, nk, nk, scale);

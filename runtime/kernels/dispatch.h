@@ -119,6 +119,10 @@ void attention_f32(const KernelSet& ks, const float* q, int64_t ldq, const float
 // The same head in int8 (semantics: ref::attention_head_s8, runtime/kernels/ref/attention.h),
 // both products through ks.linear_s8. scratch: attention_s8_scratch_bytes(nk, hd).
 size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd);
+// The int8 attentions' query scale of one block (ref::query_block_scale_s8) on ks's row
+// quantiser; row_scales: `rows` floats of scratch.
+float query_block_scale_s8(const KernelSet& ks, const float* q, int64_t ldq, int64_t rows, int64_t hd,
+                           float* row_scales);
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                   int64_t ldo);

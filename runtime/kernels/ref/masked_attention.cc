@@ -153,7 +153,8 @@ void masked_attention_s8(const float* q, int64_t ldq, const float* k, int64_t ld
   float* e = scratch;                                // [nk] one row's allowed scores, then exponentials
   float* sk = e + nk;                                // [nk]
   float* sv = sk + nk;                               // [hd]
-  int8_t* kq = reinterpret_cast<int8_t*>(sv + hd);  // [nk][hd]
+  int32_t* keys = reinterpret_cast<int32_t*>(sv + hd);  // [nk] the allowed keys of one row
+  int8_t* kq = reinterpret_cast<int8_t*>(keys + nk);    // [nk][hd]
   int8_t* vq = kq + nk * hd;                         // [nk][hd]
   quantize_rows_s8(k, nk, hd, ldk, kq, hd, sk);
   quantize_value_channels_s8(v, ldv, nk, hd, vq, hd, 1, sv);
@@ -167,13 +168,14 @@ void masked_attention_s8(const float* q, int64_t ldq, const float* k, int64_t ld
       for (int64_t i = b0; i < b1; ++i) {
         float* o = out + i * ldo;
         for (int64_t d = 0; d < hd; ++d) o[d] = 0.0f;
-        int64_t n = 0;  // allowed keys of this row, their scores side by side in e
+        int64_t n = 0;  // allowed keys of this row (in keys), their scores side by side in e
         for (int32_t kt = 0; kt < t.n_kt; ++kt)
           for (int64_t j = t.k_start[kt]; j < t.k_start[kt + 1]; ++j) {
             if (!allowed(t, qt, i, kt, j)) continue;
             int32_t acc = 0;
             for (int64_t d = 0; d < hd; ++d)
               acc += static_cast<int32_t>(quantize_s8(q[i * ldq + d], q_inv)) * static_cast<int32_t>(kq[j * hd + d]);
+            keys[n] = static_cast<int32_t>(j);
             e[n++] = static_cast<float>(acc) * (sq * sk[j]);
           }
         if (n == 0) continue;  // sees nothing: zeros
@@ -184,11 +186,8 @@ void masked_attention_s8(const float* q, int64_t ldq, const float* k, int64_t ld
         const float inv_sum = 1.0f / static_cast<float>(psum);
         for (int64_t d = 0; d < hd; ++d) {
           int32_t acc = 0;
-          int64_t c = 0;
-          for (int32_t kt = 0; kt < t.n_kt; ++kt)
-            for (int64_t j = t.k_start[kt]; j < t.k_start[kt + 1]; ++j)
-              if (allowed(t, qt, i, kt, j))
-                acc += static_cast<int32_t>(quantize_s8(e[c++], e_inv)) * static_cast<int32_t>(vq[j * hd + d]);
+          for (int64_t c = 0; c < n; ++c)
+            acc += static_cast<int32_t>(quantize_s8(e[c], e_inv)) * static_cast<int32_t>(vq[keys[c] * hd + d]);
           o[d] = (static_cast<float>(acc) * sv[d]) * inv_sum;
         }
       }

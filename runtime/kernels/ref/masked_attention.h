@@ -83,7 +83,7 @@ void masked_attention_tiled_f32(const float* q, int64_t ldq, const float* k, int
 // A row that allows no key, or whose scores are not finite, gives zeros.
 // scratch: masked_attention_s8_scratch_floats(nk, hd) floats.
 inline size_t masked_attention_s8_scratch_floats(int64_t nk, int64_t hd) {
-  return static_cast<size_t>(2 * nk + hd + (2 * nk * hd + 3) / 4);
+  return static_cast<size_t>(3 * nk + hd + (2 * nk * hd + 3) / 4);
 }
 void masked_attention_s8(const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v, int64_t ldv,
                          int64_t hd, float scale, const MaskTiles& tiles, int32_t qt_begin, int32_t qt_end,
