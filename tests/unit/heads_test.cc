@@ -59,9 +59,25 @@ TEST(Heads, DepthwiseConvOnABandEqualsTheWholeMap) {
 // taller map, no bias, an empty row range, and maps and outputs at odd float offsets
 // (misaligned), with NaN in the output beforehand (every element must be written) and
 // NaN/Inf in the input (propagated the same way).
-TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
+// Every kernel set's output, run(ks, out) writing n floats at `misalign` floats into a buffer,
+// against the reference's want (same offset), bit for bit; one NaN past the n floats must stay
+// (nothing written past the output; it also keeps the pointer non-null for memcmp when n = 0).
+template <typename Run>
+void expect_every_set_bit_identical(const std::vector<float>& want, size_t misalign, size_t n,
+                                    const std::string& what, Run run) {
   const kern::KernelSet* sets[8];
   const int n_sets = kern::available_kernels(sets, 8);
+  std::vector<float> got(misalign + n + 1);
+  for (int s = 0; s < n_sets; ++s) {
+    std::fill(got.begin(), got.end(), NAN);
+    run(*sets[s], got.data() + misalign);
+    EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n * sizeof(float)))
+        << sets[s]->name << " " << what;
+    EXPECT_TRUE(std::isnan(got[misalign + n])) << sets[s]->name << ": wrote past the output, " << what;
+  }
+}
+
+TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
   struct Case {
     int64_t H, W, C, y0, y1, row0;
     bool bias;
@@ -79,19 +95,14 @@ TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
       const std::vector<float> w = random_floats(k.C * 9, ++seed), b = random_floats(k.C, ++seed);
       const MapRows in{map.data() + misalign, k.row0, band_rows, k.H, k.W, k.C};
       const size_t n_out = static_cast<size_t>((k.y1 - k.y0) * k.W * k.C);
-      // One element past the output stays NaN (nothing written past the end); it also keeps
-      // data() non-null for the empty row range, which memcmp must not be given.
-      std::vector<float> want(n_out + misalign + 1, NAN), got(n_out + misalign + 1, NAN);
+      std::vector<float> want(n_out + misalign + 1, NAN);
       heads::depthwise_conv3x3_rows_f32(in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1, want.data() + misalign);
-      for (int s = 0; s < n_sets; ++s) {
-        std::fill(got.begin(), got.end(), NAN);
-        heads::depthwise_conv3x3_rows(*sets[s], in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1,
-                                      got.data() + misalign);
-        EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n_out * sizeof(float)))
-            << sets[s]->name << " H " << k.H << " W " << k.W << " C " << k.C << " rows " << k.y0 << "-" << k.y1
-            << " misalign " << misalign;
-        EXPECT_TRUE(std::isnan(got[misalign + n_out])) << sets[s]->name << ": wrote past the output";
-      }
+      const std::string what = "H " + std::to_string(k.H) + " W " + std::to_string(k.W) + " C " + std::to_string(k.C) +
+                               " rows " + std::to_string(k.y0) + "-" + std::to_string(k.y1) + " misalign " +
+                               std::to_string(misalign);
+      expect_every_set_bit_identical(want, misalign, n_out, what, [&](const kern::KernelSet& ks, float* out) {
+        heads::depthwise_conv3x3_rows(ks, in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1, out);
+      });
     }
   }
 }
@@ -116,8 +127,6 @@ TEST(Heads, Im2colMatchesTheConvWeightOrderWithPaddingStrideAndRelu) {
 // width, both strides, a band whose first row is not 0, a start pixel inside the map, NaN,
 // ±inf and −0 under the ReLU, misaligned pointers, and nothing written past the rows.
 TEST(Heads, Im2colEveryKernelSetIsBitIdenticalToTheReference) {
-  const kern::KernelSet* sets[8];
-  const int n_sets = kern::available_kernels(sets, 8);
   struct Case {
     int64_t H, W, C, row0;
     int stride;
@@ -138,16 +147,14 @@ TEST(Heads, Im2colEveryKernelSetIsBitIdenticalToTheReference) {
       const MapRows in{map.data() + misalign, k.row0, k.H - k.row0, k.H, k.W, k.C};
       const size_t n_out = static_cast<size_t>(n * 9 * k.C);
       for (bool relu : {false, true}) {
-        std::vector<float> want(n_out + misalign + 1, 7.0f), got(want);
+        std::vector<float> want(n_out + misalign + 1, NAN);
         heads::im2col3x3_f32(in, k.stride, Wo, p0, n, relu, want.data() + misalign);
-        for (int s = 0; s < n_sets; ++s) {
-          std::fill(got.begin(), got.end(), 7.0f);
-          heads::im2col3x3(*sets[s], in, k.stride, Wo, p0, n, relu, got.data() + misalign);
-          EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n_out * sizeof(float)))
-              << sets[s]->name << " H " << k.H << " W " << k.W << " C " << k.C << " stride " << k.stride << " relu "
-              << relu << " misalign " << misalign;
-          EXPECT_EQ(got[misalign + n_out], 7.0f) << sets[s]->name << ": wrote past the rows";
-        }
+        const std::string what = "H " + std::to_string(k.H) + " W " + std::to_string(k.W) + " C " +
+                                 std::to_string(k.C) + " stride " + std::to_string(k.stride) + " relu " +
+                                 std::to_string(relu) + " misalign " + std::to_string(misalign);
+        expect_every_set_bit_identical(want, misalign, n_out, what, [&](const kern::KernelSet& ks, float* out) {
+          heads::im2col3x3(ks, in, k.stride, Wo, p0, n, relu, out);
+        });
       }
     }
   }
@@ -196,8 +203,6 @@ TEST(Heads, BilinearResizeIsPyTorchsAlignCornersFalse) {
 // and shrinking sizes, the identity, widths past one tap chunk (64 pixels), channel counts
 // around the vector width, a band of rows, NaN and inf in the source, misaligned pointers.
 TEST(Heads, BilinearResizeEveryKernelSetIsBitIdenticalToTheReference) {
-  const kern::KernelSet* sets[8];
-  const int n_sets = kern::available_kernels(sets, 8);
   struct Case {
     int64_t h, w, C, H, W, y0, y1;
   };
@@ -211,17 +216,15 @@ TEST(Heads, BilinearResizeEveryKernelSetIsBitIdenticalToTheReference) {
       src[misalign] = NAN;
       if (src.size() > static_cast<size_t>(misalign + 2)) src[misalign + 2] = INFINITY;
       const size_t n_out = static_cast<size_t>((k.y1 - k.y0) * k.W * k.C);
-      std::vector<float> want(n_out + misalign + 1, 7.0f), got(want);
+      std::vector<float> want(n_out + misalign + 1, NAN);
       heads::resize_bilinear_rows_f32(src.data() + misalign, k.h, k.w, k.C, k.H, k.W, k.y0, k.y1,
                                       want.data() + misalign);
-      for (int s = 0; s < n_sets; ++s) {
-        std::fill(got.begin(), got.end(), 7.0f);
-        heads::resize_bilinear_rows(*sets[s], src.data() + misalign, k.h, k.w, k.C, k.H, k.W, k.y0, k.y1,
-                                    got.data() + misalign);
-        EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, n_out * sizeof(float)))
-            << sets[s]->name << " " << k.h << "x" << k.w << " -> " << k.H << "x" << k.W << " C " << k.C;
-        EXPECT_EQ(got[misalign + n_out], 7.0f) << sets[s]->name << ": wrote past the rows";
-      }
+      const std::string what = std::to_string(k.h) + "x" + std::to_string(k.w) + " -> " + std::to_string(k.H) + "x" +
+                               std::to_string(k.W) + " C " + std::to_string(k.C) + " misalign " +
+                               std::to_string(misalign);
+      expect_every_set_bit_identical(want, misalign, n_out, what, [&](const kern::KernelSet& ks, float* out) {
+        heads::resize_bilinear_rows(ks, src.data() + misalign, k.h, k.w, k.C, k.H, k.W, k.y0, k.y1, out);
+      });
     }
 }
 
