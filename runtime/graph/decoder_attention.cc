@@ -139,7 +139,8 @@ MaskedS8Scratch masked_s8_layout(void* base, int64_t max_q_tile, int64_t nk, int
     return base ? static_cast<uint8_t*>(base) + p : nullptr;  // null base: sizes only
   };
   const size_t f = sizeof(float), n = static_cast<size_t>(nk), h = static_cast<size_t>(hd);
-  const size_t s_bytes = static_cast<size_t>(B) * n * f, ref_bytes = ref::masked_attention_s8_scratch_floats(nk, hd) * f;
+  const size_t s_bytes = static_cast<size_t>(B) * n * f;
+  const size_t ref_bytes = ref::masked_attention_s8_scratch_floats(nk, hd) * f;
   MaskedS8Scratch l;
   l.s = reinterpret_cast<float*>(take(s_bytes > ref_bytes ? s_bytes : ref_bytes));
   l.deq_s = reinterpret_cast<float*>(take(n * f));

@@ -266,7 +266,8 @@ TEST(DecoderAttentionS8, GemmPathMatchesTheDefinitionOnTheDecoderSchedule) {
     std::vector<float> f32(want.size(), kSentinel);
     run_tiled_f32(t, qts, qkv, D, hd, heads, dt.max_tile, &f32);
     for (int64_t i = 0; i < T; ++i)
-      for (int64_t d = heads * hd; d < D; ++d) ASSERT_EQ(want[static_cast<size_t>(i * D + d)], kSentinel) << "wrote past";
+      for (int64_t d = heads * hd; d < D; ++d)
+        ASSERT_EQ(want[static_cast<size_t>(i * D + d)], kSentinel) << "wrote past";
     const double rel = relative_rms(want, f32);
     std::printf("%s: int8 vs fp32 masked attention, relative rms error %.4f\n", name, rel);
     EXPECT_LT(rel, 0.05) << name;

@@ -25,6 +25,14 @@ inline __mmask16 tail_mask(int64_t left) {
   return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
 }
 
+// w·s rounded as its own operation: the barrier keeps GCC from contracting it into an FMA
+// with the add that follows (the references are built without FMA).
+inline __m512 product(__m512 w, __m512 s) {
+  __m512 p = _mm512_mul_ps(w, s);
+  __asm__("" : "+v"(p));
+  return p;
+}
+
 // Output rows [y0, y1) of channels [c0, c0 + n) (n ≤ kBlock); wt [9][kBlock] the block's
 // weights by tap, b [kBlock] its bias.
 void depthwise_block(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* wt, const float* b,
@@ -45,10 +53,7 @@ void depthwise_block(const float* in, int64_t row0, int64_t H, int64_t W, int64_
           const float* w = wt + (dy * 3 + dx) * kBlock;
           for (int64_t j = 0; j < kBlockVecs; ++j) {
             if (!m[j]) break;
-            __m512 p = _mm512_mul_ps(_mm512_loadu_ps(w + 16 * j), _mm512_maskz_loadu_ps(m[j], s + 16 * j));
-            // The reference rounds the product before the add (it is built without FMA):
-            // keep GCC from contracting the two into an FMA here.
-            __asm__("" : "+v"(p));
+            const __m512 p = product(_mm512_loadu_ps(w + 16 * j), _mm512_maskz_loadu_ps(m[j], s + 16 * j));
             acc[j] = _mm512_add_ps(acc[j], p);
           }
         }
@@ -144,16 +149,6 @@ void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t 
   }
 }
 
-namespace {
-// w·s rounded as its own operation: the barrier keeps GCC from contracting it into an FMA
-// with the add that follows (the reference is built without FMA).
-inline __m512 product(__m512 w, __m512 s) {
-  __m512 p = _mm512_mul_ps(w, s);
-  __asm__("" : "+v"(p));
-  return p;
-}
-}  // namespace
-
 void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const int64_t* x0, const int64_t* x1,
                             const float* w00, const float* w01, const float* w10, const float* w11, int64_t n,
                             float* out) {
@@ -164,7 +159,8 @@ void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const i
     float* o = out + i * C;
     for (int64_t ch = 0; ch < C; ch += 16) {
       const __mmask16 m = tail_mask(C - ch);
-      __m512 v = _mm512_add_ps(product(a, _mm512_maskz_loadu_ps(m, s00 + ch)), product(b, _mm512_maskz_loadu_ps(m, s01 + ch)));
+      __m512 v = product(a, _mm512_maskz_loadu_ps(m, s00 + ch));
+      v = _mm512_add_ps(v, product(b, _mm512_maskz_loadu_ps(m, s01 + ch)));
       v = _mm512_add_ps(v, product(c, _mm512_maskz_loadu_ps(m, s10 + ch)));
       v = _mm512_add_ps(v, product(d, _mm512_maskz_loadu_ps(m, s11 + ch)));
       _mm512_mask_storeu_ps(o + ch, m, v);
