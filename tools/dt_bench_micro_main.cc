@@ -74,15 +74,20 @@ void linear_s8(benchmark::State& st, const kern::KernelSet* ks) {
                   kern::Act::kNone, nullptr, 0, pack.p);
   st.SetItemsProcessed(st.iterations() * kM * kK * kN);
 }
-// One ViT head, fp32 (kern::attention_f32) or int8 (kern::attention_s8, quantisation included).
-void attention(benchmark::State& st, const kern::KernelSet* ks, bool s8) {
+// One ViT head: fp32 (kern::attention_f32), int8 (kern::attention_s8, quantisation
+// included) or int8 through the composite of two int8 Linears (the same arithmetic as a
+// fused set's kernel: their ratio in one run).
+enum class Head { kF32, kS8, kS8Composite };
+void attention(benchmark::State& st, const kern::KernelSet* ks, Head head) {
   const int64_t n = 704, hd = 64, ld = 3 * 384;
   auto qkv = rnd(n * ld, 4);
   std::vector<float> o(n * 384);
+  const bool s8 = head != Head::kF32;
   Buf scratch(s8 ? kern::attention_s8_scratch_bytes(n, hd) : kern::attention_scratch_bytes(n, hd));
+  auto fn = head == Head::kF32 ? kern::attention_f32 : head == Head::kS8 ? kern::attention_s8
+                                                                         : kern::attention_s8_composite;
   for (auto _ : st)
-    (s8 ? kern::attention_s8 : kern::attention_f32)(*ks, qkv.data(), ld, qkv.data() + 384, ld, qkv.data() + 768, ld,
-                                                    n, n, hd, 0.125f, scratch.p, o.data(), 384);
+    fn(*ks, qkv.data(), ld, qkv.data() + 384, ld, qkv.data() + 768, ld, n, n, hd, 0.125f, scratch.p, o.data(), 384);
   st.SetItemsProcessed(st.iterations() * 2 * n * n * hd);
 }
 void softmax(benchmark::State& st, const kern::KernelSet* ks) {
@@ -129,8 +134,10 @@ void register_all() {
       for (const char* tile : {"vdpbf16ps", "widen"})
         benchmark::RegisterBenchmark((p + "/linear_bf16_" + tile + "/256x384x1536").c_str(), linear_bf16, ks, tile);
     auto* b3 = benchmark::RegisterBenchmark((p + "/linear_s8/256x384x1536").c_str(), linear_s8, ks);
-    auto* b4 = benchmark::RegisterBenchmark((p + "/attention/704x64").c_str(), attention, ks, false);
-    auto* b5 = benchmark::RegisterBenchmark((p + "/attention_s8/704x64").c_str(), attention, ks, true);
+    auto* b4 = benchmark::RegisterBenchmark((p + "/attention/704x64").c_str(), attention, ks, Head::kF32);
+    auto* b5 = benchmark::RegisterBenchmark((p + "/attention_s8/704x64").c_str(), attention, ks, Head::kS8);
+    if (ks->attention_s8 != kern::attention_s8_composite)
+      benchmark::RegisterBenchmark((p + "/attention_s8_composite/704x64").c_str(), attention, ks, Head::kS8Composite);
     benchmark::RegisterBenchmark((p + "/softmax/64x704").c_str(), softmax, ks);
     benchmark::RegisterBenchmark((p + "/gelu/98304").c_str(), gelu, ks);
     benchmark::RegisterBenchmark((p + "/layernorm/64x384").c_str(), layernorm, ks);

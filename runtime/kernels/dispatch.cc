@@ -4,6 +4,7 @@
 
 #include <cstring>
 
+#include "runtime/kernels/attention_s8_layout.h"
 #include "runtime/kernels/cpu_features.h"
 #include "runtime/kernels/quant_types.h"
 #include "runtime/kernels/ref/attention.h"
@@ -189,7 +190,13 @@ S8AttnScratch s8_attn_layout(void* base, int64_t nk, int64_t hd) {
 }
 }  // namespace
 
-size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd) { return s8_attn_layout(nullptr, nk, hd).bytes; }
+// The larger of the composite's and the fused kernel's (kFusedS8Rows: x86's tile rows).
+size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd) {
+  constexpr int64_t kFusedS8Rows = 6;
+  const size_t composite = s8_attn_layout(nullptr, nk, hd).bytes;
+  const size_t fused = fused_s8_layout(nullptr, nk, hd, ref::kAttnBlockS8, kFusedS8Rows).bytes;
+  return composite > fused ? composite : fused;
+}
 
 // max over the rows' scales = max|q| / 127, as the reference computes it.
 float query_block_scale_s8(const KernelSet& ks, const float* q, int64_t ldq, int64_t rows, int64_t hd,
@@ -207,6 +214,12 @@ float query_block_scale_s8(const KernelSet& ks, const float* q, int64_t ldq, int
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                   int64_t ldo) {
+  ks.attention_s8(ks, q, ldq, k, ldk, v, ldv, nq, nk, hd, scale, scratch, out, ldo);
+}
+
+void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
+                            const float* v, int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale,
+                            void* scratch, float* out, int64_t ldo) {
   if (nk == 0) {
     for (int64_t r = 0; r < nq; ++r)
       for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;

@@ -79,6 +79,12 @@ struct KernelSet {
   void (*exp_rows_f32)(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
   void (*quantize_rows_s8)(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq,
                            float* scale);
+  // One int8 attention head (ref::attention_head_s8; call it as kern::attention_s8 below):
+  // attention_s8_composite, two linear_s8 calls over `ks` (the set itself), or a fused
+  // kernel that keeps the scores in L1 (x86-avx512). scratch: attention_s8_scratch_bytes.
+  void (*attention_s8)(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
+                       int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
+                       int64_t ldo);
   // Camera frame → model input, output rows [v0, v1) of a plan (ref::preprocess_rows,
   // runtime/kernels/ref/preprocess.h).
   void (*preprocess_rows)(const PreprocessPlan& plan, const ImageRef& image, float* out, uint32_t v0, uint32_t v1);
@@ -116,8 +122,8 @@ size_t attention_scratch_bytes(int64_t nk, int64_t hd);
 void attention_f32(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                    int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                    int64_t ldo);
-// The same head in int8 (semantics: ref::attention_head_s8, runtime/kernels/ref/attention.h),
-// both products through ks.linear_s8. scratch: attention_s8_scratch_bytes(nk, hd).
+// The same head in int8 (semantics: ref::attention_head_s8, runtime/kernels/ref/attention.h):
+// ks.attention_s8. scratch: attention_s8_scratch_bytes(nk, hd), enough for every set's.
 size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd);
 // The int8 attentions' query scale of one block (ref::query_block_scale_s8) on ks's row
 // quantiser; row_scales: `rows` floats of scratch.
@@ -126,6 +132,12 @@ float query_block_scale_s8(const KernelSet& ks, const float* q, int64_t ldq, int
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                   int64_t ldo);
+// The composite the sets without a fused head use (their KernelSet::attention_s8): both
+// products through ks.linear_s8, the exponentials through ks.exp_rows_f32, over a [64][nk]
+// fp32 score block.
+void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
+                            const float* v, int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale,
+                            void* scratch, float* out, int64_t ldo);
 
 // The per-ISA tables, each defined in its table file above; the ones a target does not
 // build return null (runtime/kernels/dispatch.cc).

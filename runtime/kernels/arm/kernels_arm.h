@@ -66,6 +66,7 @@ constexpr KernelSet arm_set(const char* name, uint32_t needs, decltype(KernelSet
       .msda_hm_f32 = neon::msda_hm_f32,
       .exp_rows_f32 = ref::exp_rows_f32,
       .quantize_rows_s8 = ref::quantize_rows_s8,
+      .attention_s8 = attention_s8_composite,
       .preprocess_rows = neon::preprocess_rows,
   };
 }

@@ -14,6 +14,8 @@
 #endif
 #include <immintrin.h>
 
+#include <cstdint>
+
 #if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
     !defined(__AVX512BF16__)
 #error "avx512_common.h: the including file must be built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
@@ -47,6 +49,39 @@ inline void transpose16(__m512* r) {
     r[i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0x88);
     r[8 + i] = _mm512_shuffle_f32x4(t[i], t[8 + i], 0xdd);
   }
+}
+
+// All lanes below `left` (none for left ≤ 0): the tail mask of a 16-lane loop.
+inline __mmask16 mask16(int64_t left) {
+  return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
+}
+
+// quantize_s8 on 16 values (runtime/kernels/quant_types.h, bit-exact): NaN → 0 first, clamp
+// to ±127, round half to even (vcvtps2dq under the default MXCSR, as std::nearbyint).
+inline __m128i quant16v(__m512 v) {
+  v = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(v, v, _CMP_ORD_Q), v);
+  v = _mm512_max_ps(_mm512_min_ps(v, _mm512_set1_ps(127.0f)), _mm512_set1_ps(-127.0f));
+  return _mm512_cvtepi32_epi8(_mm512_cvtps_epi32(v));
+}
+
+// exp(x): x = n·ln2 + r, |r| ≤ ln2/2, degree-6 polynomial (Cephes expf), 2^n by scalef. The
+// row kernels (norm_act_avx512.cc) and the fused int8 attention share it, so the two int8
+// attentions round their exponentials alike.
+inline __m512 exp_ps(__m512 x) {
+  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-88.0f)), _mm512_set1_ps(88.0f));
+  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
+                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693359375f), x);
+  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.12194440e-4f), r);
+  __m512 p = _mm512_set1_ps(1.9875691500e-4f);
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.3981999507e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+  const __m512 r2 = _mm512_mul_ps(r, r);
+  p = _mm512_fmadd_ps(p, r2, _mm512_add_ps(r, _mm512_set1_ps(1.0f)));
+  return _mm512_scalef_ps(p, n);
 }
 
 }  // namespace

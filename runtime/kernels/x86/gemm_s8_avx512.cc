@@ -36,20 +36,10 @@ constexpr int64_t kMB = 4 * kLinearChunkM;  // input rows quantised per block
 static_assert(kMB + kNT <= (kLinearChunkM + 16) * static_cast<int64_t>(sizeof(float)),
               "the int8 blocks must fit kern::linear_pack_bytes(K)");
 
-inline __mmask16 mask16(int64_t left) {
-  return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
-}
 inline __mmask64 mask64(int64_t left) {
   return left >= 64 ? ~static_cast<__mmask64>(0) : (left > 0 ? (static_cast<__mmask64>(1) << left) - 1 : 0);
 }
 
-// quantize_s8 on 16 values (bit-exact): NaN → 0 first, clamp to ±127, round half to even
-// (vcvtps2dq under the default MXCSR, as std::nearbyint).
-inline __m128i quant16v(__m512 v) {
-  v = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(v, v, _CMP_ORD_Q), v);
-  v = _mm512_max_ps(_mm512_min_ps(v, _mm512_set1_ps(127.0f)), _mm512_set1_ps(-127.0f));
-  return _mm512_cvtepi32_epi8(_mm512_cvtps_epi32(v));
-}
 inline __m128i quant16(const float* x, __m512 inv, __mmask16 m) {
   return quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(m, x), inv));
 }

@@ -24,6 +24,7 @@ const KernelSet kAvx2 = {
     .msda_hm_f32 = ref::msda_hm_f32,
     .exp_rows_f32 = ref::exp_rows_f32,
     .quantize_rows_s8 = ref::quantize_rows_s8,
+    .attention_s8 = attention_s8_composite,
     .preprocess_rows = avx2::preprocess_rows,
 };
 }  // namespace

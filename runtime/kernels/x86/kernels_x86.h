@@ -33,6 +33,10 @@ namespace avx512 {
 DTRT_X86_KERNELS
 void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
 void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
+// The fused int8 attention head (attention_s8_avx512.cc; ref::attention_head_s8's semantics).
+void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
+                  int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
+                  int64_t ldo);
 // The heads' depthwise 3×3 conv (heads_avx512.cc; not a KernelSet entry: only this set has a
 // fast one, runtime/graph/heads.cc picks it). Rows [row0, …) of an [H][W][C] map at `in`.
 void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,

@@ -1,0 +1,302 @@
+// The fused int8 attention head on AVX-512 VNNI (semantics: ref::attention_head_s8,
+// runtime/kernels/ref/attention.h). kern::attention_s8_composite runs the same arithmetic as
+// two int8 Linears with an fp32 pass over a [64][nk] score block in between; here, per
+// register tile of kMR query rows, the scores stay in L1 (kMR·nk floats) from Q·Kᵀ to the
+// quantised probabilities, and P·V reads those as the u8 operand directly (0…127, no
+// offset to correct). Keys and values are packed once per head (the composite repacks
+// both on every block of 64 queries); the row maximum is kept during Q·Kᵀ's epilogue.
+//
+// Bit-exact with the composite over this set's own row kernels (the same vector exp, the
+// same order of every rounding), hence within the composite's tolerance of the reference
+// (tests/unit/attention_s8_test.cc). Scratch: kern::fused_s8_layout.
+#include "runtime/kernels/x86/avx512_common.h"
+
+#include <cmath>
+#include <cstring>
+
+#include "runtime/kernels/attention_s8_layout.h"
+#include "runtime/kernels/ref/attention.h"
+#include "runtime/kernels/x86/kernels_x86.h"
+
+namespace dtrt {
+namespace kern {
+namespace avx512 {
+
+namespace {
+
+constexpr int kMR = 6;  // query rows per register tile, in both products
+constexpr int kNV = 4;  // vectors of 16 (keys in Q·Kᵀ, channels in P·V): kMR·kNV = 24 accumulators
+constexpr int64_t kBlock = ref::kAttnBlockS8;
+
+// What one query tile works on (rows r0 .. r0 + mr of the current block).
+struct Tile {
+  const FusedS8Layout* l;
+  int64_t nk, hd;
+  float scale;
+  __m512* row_max;  // [kMR] per-lane running maxima of the scaled scores
+};
+
+// Q·Kᵀ over key panels p0 .. p0 + NV: s = (float(acc − 128·Σkq) · (sq·sk)) · scale into the
+// tile's score rows, and the running maxima (lanes past nk count as −∞).
+__attribute__((always_inline)) inline void store_scores(const __m512i* c, int mr, int nv, const Tile& t,
+                                                        int64_t p0) {
+  const FusedS8Layout& l = *t.l;
+  for (int v = 0; v < nv; ++v) {
+    const int64_t n = 16 * (p0 + v);
+    const __mmask16 live = mask16(t.nk - n);
+    const __m512i k128 = _mm512_load_si512(l.ksum128 + n);
+    const __m512 deq = _mm512_load_ps(l.deq + n);
+    for (int r = 0; r < mr; ++r) {
+      const __m512i acc = _mm512_sub_epi32(c[r * nv + v], k128);
+      const __m512 s = _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(acc), deq), _mm512_set1_ps(t.scale));
+      _mm512_store_ps(l.s + r * l.nk16 + n, s);
+      t.row_max[r] = _mm512_max_ps(t.row_max[r], _mm512_mask_mov_ps(_mm512_set1_ps(-INFINITY), live, s));
+    }
+  }
+}
+template <int MR, int NV>
+void scores_tile(const Tile& t, const uint8_t* qu, int64_t p0) {
+  const FusedS8Layout& l = *t.l;
+  const int64_t G = l.hd4 / 4;
+  const int8_t* b = l.kp + p0 * G * 64;
+  __m512i c[MR * NV];
+#pragma GCC unroll 24
+  for (int i = 0; i < MR * NV; ++i) c[i] = _mm512_setzero_si512();
+  for (int64_t g = 0; g < G; ++g) {
+    __m512i w[NV];
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) w[v] = _mm512_load_si512(b + (v * G + g) * 64);
+#pragma GCC unroll 6
+    for (int r = 0; r < MR; ++r) {
+      int32_t x;
+      std::memcpy(&x, qu + r * l.hd4 + 4 * g, 4);
+      const __m512i xb = _mm512_set1_epi32(x);
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) c[r * NV + v] = _mm512_dpbusd_epi32(c[r * NV + v], xb, w[v]);
+    }
+  }
+  __m512i out[MR * NV];
+#pragma GCC unroll 24
+  for (int i = 0; i < MR * NV; ++i) out[i] = c[i];
+  store_scores(out, MR, NV, t, p0);
+}
+
+// P·V over channel panels p0 .. p0 + NV: out = (float(Σ pq·vq) · sv) · (1 / Σ pq), zeros
+// for a row whose Σ pq is 0 (scores that are not finite).
+__attribute__((always_inline)) inline void store_values(const __m512i* c, int mr, int nv, const Tile& t,
+                                                        const int32_t* psum, int64_t p0, float* out, int64_t ldo) {
+  for (int v = 0; v < nv; ++v) {
+    const int64_t d = 16 * (p0 + v);
+    const __mmask16 live = mask16(t.hd - d);
+    const __m512 sv = _mm512_load_ps(t.l->sv + d);
+    for (int r = 0; r < mr; ++r) {
+      const __m512 inv = _mm512_set1_ps(psum[r] > 0 ? 1.0f / static_cast<float>(psum[r]) : 0.0f);
+      __m512 y = _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(c[r * nv + v]), sv), inv);
+      if (psum[r] <= 0) y = _mm512_setzero_ps();
+      _mm512_mask_storeu_ps(out + r * ldo + d, live, y);
+    }
+  }
+}
+template <int MR, int NV>
+void values_tile(const Tile& t, const int32_t* psum, int64_t p0, float* out, int64_t ldo) {
+  const FusedS8Layout& l = *t.l;
+  const int64_t G = l.nk4 / 4, gstride = l.hd16 * 4;
+  const int8_t* b = l.vp + p0 * 64;
+  __m512i c[MR * NV];
+#pragma GCC unroll 24
+  for (int i = 0; i < MR * NV; ++i) c[i] = _mm512_setzero_si512();
+  for (int64_t g = 0; g < G; ++g) {
+    __m512i w[NV];
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) w[v] = _mm512_load_si512(b + g * gstride + v * 64);
+#pragma GCC unroll 6
+    for (int r = 0; r < MR; ++r) {
+      int32_t x;
+      std::memcpy(&x, l.pq + r * l.nk4 + 4 * g, 4);
+      const __m512i xb = _mm512_set1_epi32(x);
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) c[r * NV + v] = _mm512_dpbusd_epi32(c[r * NV + v], xb, w[v]);
+    }
+  }
+  __m512i acc[MR * NV];
+#pragma GCC unroll 24
+  for (int i = 0; i < MR * NV; ++i) acc[i] = c[i];
+  store_values(acc, MR, NV, t, psum, p0, out, ldo);
+}
+
+using ScoresFn = void (*)(const Tile&, const uint8_t*, int64_t);
+using ValuesFn = void (*)(const Tile&, const int32_t*, int64_t, float*, int64_t);
+
+template <int MR>
+ScoresFn scores_for(int nv) {
+  return nv >= 4 ? scores_tile<MR, 4> : nv == 3 ? scores_tile<MR, 3> : nv == 2 ? scores_tile<MR, 2> : scores_tile<MR, 1>;
+}
+template <int MR>
+ValuesFn values_for(int nv) {
+  return nv >= 4 ? values_tile<MR, 4> : nv == 3 ? values_tile<MR, 3> : nv == 2 ? values_tile<MR, 2> : values_tile<MR, 1>;
+}
+static_assert(kMR == 6 && kNV == 4, "scores_fn / values_fn list the tile shapes");
+ScoresFn scores_fn(int mr, int nv) {
+  switch (mr) {
+    case 1: return scores_for<1>(nv);
+    case 2: return scores_for<2>(nv);
+    case 3: return scores_for<3>(nv);
+    case 4: return scores_for<4>(nv);
+    case 5: return scores_for<5>(nv);
+    default: return scores_for<6>(nv);
+  }
+}
+ValuesFn values_fn(int mr, int nv) {
+  switch (mr) {
+    case 1: return values_for<1>(nv);
+    case 2: return values_for<2>(nv);
+    case 3: return values_for<3>(nv);
+    case 4: return values_for<4>(nv);
+    case 5: return values_for<5>(nv);
+    default: return values_for<6>(nv);
+  }
+}
+
+// --- Per head: the packed keys and values -----------------------------------------------
+
+// Keys per row (quantize_rows_s8), each row's 4-byte groups scattered into its panel;
+// then 128·Σ_d kq per key from the packed panels (a dot product with a vector of ones).
+void pack_keys(const float* k, int64_t ldk, int64_t nk, int64_t hd, const FusedS8Layout& l) {
+  const int64_t G = l.hd4 / 4;
+  // The last panel's keys past nk stay as the scratch holds them: their score lanes are
+  // masked out of the row maximum and their probabilities are 0.
+  std::memset(l.krow, 0, static_cast<size_t>(l.hd4));  // d past hd: 0 (the u8 queries there are 128)
+  for (int64_t j = 0; j < nk; ++j) {
+    quantize_rows_s8(k + j * ldk, 1, hd, ldk, reinterpret_cast<int8_t*>(l.krow), l.hd4, l.sk + j);
+    int8_t* dst = l.kp + (j / 16) * G * 64 + (j % 16) * 4;
+    for (int64_t g = 0; g < G; ++g) std::memcpy(dst + g * 64, l.krow + 4 * g, 4);
+  }
+  const __m512i ones = _mm512_set1_epi8(1);
+  for (int64_t p = 0; p < l.nk16 / 16; ++p) {
+    __m512i sum = _mm512_setzero_si512();
+    for (int64_t g = 0; g < G; ++g) sum = _mm512_dpbusd_epi32(sum, ones, _mm512_load_si512(l.kp + (p * G + g) * 64));
+    _mm512_store_si512(l.ksum128 + 16 * p, _mm512_slli_epi32(sum, 7));
+  }
+}
+
+// Four keys' int8 of 16 channels (one __m128i per key) as [16 channels][4 keys].
+inline void store_interleaved(__m128i a, __m128i b, __m128i c, __m128i d, int8_t* dst) {
+  const __m128i ab0 = _mm_unpacklo_epi8(a, b), ab1 = _mm_unpackhi_epi8(a, b);
+  const __m128i cd0 = _mm_unpacklo_epi8(c, d), cd1 = _mm_unpackhi_epi8(c, d);
+  __m128i* o = reinterpret_cast<__m128i*>(dst);
+  _mm_store_si128(o, _mm_unpacklo_epi16(ab0, cd0));
+  _mm_store_si128(o + 1, _mm_unpackhi_epi16(ab0, cd0));
+  _mm_store_si128(o + 2, _mm_unpacklo_epi16(ab1, cd1));
+  _mm_store_si128(o + 3, _mm_unpackhi_epi16(ab1, cd1));
+}
+
+// Values per channel (ref::quantize_value_channels_s8), 16 channels at a time, packed as
+// [nk4/4][hd16][4 keys]; keys past nk are 0.
+void pack_values(const float* v, int64_t ldv, int64_t nk, int64_t hd, const FusedS8Layout& l) {
+  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
+  for (int64_t d0 = 0; d0 < l.hd16; d0 += 16) {
+    const __mmask16 md = mask16(hd - d0);
+    __m512 mx = _mm512_setzero_ps();
+    for (int64_t j = 0; j < nk; ++j)
+      mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(md, v + j * ldv + d0), abs_mask), mx);  // NaN ignored
+    const __m512 sv = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
+    _mm512_store_ps(l.sv + d0, sv);
+    const __m512 inv = _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ),
+                                           _mm512_set1_ps(1.0f), sv);
+    auto row = [&](int64_t j) {
+      return j < nk ? quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(md, v + j * ldv + d0), inv)) : _mm_setzero_si128();
+    };
+    for (int64_t j = 0; j < nk; j += 4)
+      store_interleaved(row(j), row(j + 1), row(j + 2), row(j + 3), l.vp + (j / 4 * l.hd16 + d0) * 4);
+  }
+}
+
+// --- Per block of queries and per tile ----------------------------------------------------
+
+// The block's queries as u8 rows (q + 128; 128 past hd) and deq = sq·sk (as
+// kern::query_block_scale_s8 and the u8 pack of the int8 Linear).
+void quantize_block(const float* q, int64_t ldq, int64_t m, int64_t hd, const FusedS8Layout& l) {
+  quantize_rows_s8(q, m, hd, ldq, nullptr, 0, l.qs);
+  float sq = 0.0f;
+  for (int64_t i = 0; i < m; ++i) sq = l.qs[i] > sq ? l.qs[i] : sq;
+  sq = sq > 0.0f ? sq : 1.0f;
+  const __m512 inv = _mm512_set1_ps(1.0f / sq);
+  const __m128i offset = _mm_set1_epi8(static_cast<char>(0x80));
+  for (int64_t i = 0; i < m; ++i)
+    for (int64_t d = 0; d < l.hd4; d += 16) {
+      const __m128i qq = quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(mask16(hd - d), q + i * ldq + d), inv));
+      _mm_mask_storeu_epi8(l.qu + i * l.hd4 + d, mask16(l.hd4 - d), _mm_xor_si128(qq, offset));
+    }
+  const __m512 vsq = _mm512_set1_ps(sq);
+  for (int64_t j = 0; j < l.nk16; j += 16) _mm512_store_ps(l.deq + j, _mm512_mul_ps(vsq, _mm512_load_ps(l.sk + j)));
+}
+
+// A tile row's exponentials exp(s − max) quantised as e·127 (ref::exp_rows_f32 and the
+// u8 pack's rounding), 0 past nk; returns Σ pq. quantize_s8's NaN test and clamps are left
+// out because they cannot fire: exp_ps maps NaN to exp(−88) (its max_ps(x, −88) returns the
+// second operand for NaN) and s − max ≤ 0 gives e ≤ 1, so e·127 is a number in [0, 127].
+int32_t probabilities_row(const float* s, int64_t nk, int64_t nk4, float mx, uint8_t* pq) {
+  const __m512 vm = _mm512_set1_ps(mx), e_inv = _mm512_set1_ps(1.0f / (1.0f / 127.0f));
+  __m512i sum = _mm512_setzero_si512();
+  int64_t j = 0;
+  for (; j + 16 <= nk; j += 16) {  // whole vectors: no masks
+    const __m512i p = _mm512_cvtps_epi32(_mm512_mul_ps(exp_ps(_mm512_sub_ps(_mm512_load_ps(s + j), vm)), e_inv));
+    sum = _mm512_add_epi32(sum, p);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(pq + j), _mm512_cvtepi32_epi8(p));
+  }
+  if (j < nk4) {  // the tail, up to the 4-key padding
+    const __m512 e = _mm512_maskz_mov_ps(mask16(nk - j), exp_ps(_mm512_sub_ps(_mm512_load_ps(s + j), vm)));
+    const __m512i p = _mm512_cvtps_epi32(_mm512_mul_ps(e, e_inv));
+    sum = _mm512_add_epi32(sum, p);
+    _mm_mask_storeu_epi8(pq + j, mask16(nk4 - j), _mm512_cvtepi32_epi8(p));
+  }
+  return _mm512_reduce_add_epi32(sum);
+}
+
+void query_tile(const Tile& t, const uint8_t* qu, int mr, float* out, int64_t ldo) {
+  const FusedS8Layout& l = *t.l;
+  for (int r = 0; r < mr; ++r) t.row_max[r] = _mm512_set1_ps(-INFINITY);
+  const int64_t key_panels = l.nk16 / 16;
+  for (int64_t p0 = 0; p0 < key_panels; p0 += kNV) {
+    const int nv = static_cast<int>(key_panels - p0 < kNV ? key_panels - p0 : kNV);
+    scores_fn(mr, nv)(t, qu, p0);
+  }
+  int32_t psum[kMR];
+  for (int r = 0; r < mr; ++r)
+    psum[r] = probabilities_row(l.s + r * l.nk16, t.nk, l.nk4, _mm512_reduce_max_ps(t.row_max[r]), l.pq + r * l.nk4);
+  const int64_t value_panels = l.hd16 / 16;
+  for (int64_t p0 = 0; p0 < value_panels; p0 += kNV) {
+    const int nv = static_cast<int>(value_panels - p0 < kNV ? value_panels - p0 : kNV);
+    values_fn(mr, nv)(t, psum, p0, out, ldo);
+  }
+}
+
+}  // namespace
+
+void attention_s8(const KernelSet&, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
+                  int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
+                  int64_t ldo) {
+  if (nk == 0 || hd == 0) {
+    for (int64_t r = 0; r < nq; ++r)
+      for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
+    return;
+  }
+  void* base = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
+  const FusedS8Layout l = fused_s8_layout(base, nk, hd, kBlock, kMR);
+  pack_keys(k, ldk, nk, hd, l);
+  pack_values(v, ldv, nk, hd, l);
+  __m512 row_max[kMR];
+  const Tile t{&l, nk, hd, scale, row_max};
+  for (int64_t b0 = 0; b0 < nq; b0 += kBlock) {
+    const int64_t m = nq - b0 < kBlock ? nq - b0 : kBlock;
+    quantize_block(q + b0 * ldq, ldq, m, hd, l);
+    for (int64_t r0 = 0; r0 < m; r0 += kMR) {
+      const int mr = static_cast<int>(m - r0 < kMR ? m - r0 : kMR);
+      query_tile(t, l.qu + r0 * l.hd4, mr, out + (b0 + r0) * ldo, ldo);
+    }
+  }
+}
+
+}  // namespace avx512
+}  // namespace kern
+}  // namespace dtrt
