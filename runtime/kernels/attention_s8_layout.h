@@ -20,7 +20,7 @@ struct FusedS8Layout {
   int8_t* vp;        // [nk4/4][hd16][4]        values, per-channel int8 (0 past nk and hd)
   uint8_t* krow;     // [hd4]       one key row's int8 before it is packed
   float* sk;         // [nk16]      key scales
-  int32_t* ksum128;  // [nk16]      128·Σ_d kq (the u8 query offset's correction)
+  int32_t* neg_ksum128;  // [nk16]  −128·Σ_d kq (the u8 query offset's correction)
   float* deq;        // [nk16]      sq·sk of the current query block
   float* sv;         // [hd16]      value scales
   uint8_t* qu;       // [block][hd4] the block's queries as u8 (q + 128)
@@ -47,7 +47,7 @@ inline FusedS8Layout fused_s8_layout(void* base, int64_t nk, int64_t hd, int64_t
   l.vp = reinterpret_cast<int8_t*>(take(l.nk4 * l.hd16, 1));
   l.krow = take(l.hd4, 1);
   l.sk = reinterpret_cast<float*>(take(l.nk16, sizeof(float)));
-  l.ksum128 = reinterpret_cast<int32_t*>(take(l.nk16, sizeof(int32_t)));
+  l.neg_ksum128 = reinterpret_cast<int32_t*>(take(l.nk16, sizeof(int32_t)));
   l.deq = reinterpret_cast<float*>(take(l.nk16, sizeof(float)));
   l.sv = reinterpret_cast<float*>(take(l.hd16, sizeof(float)));
   l.qu = take(block * l.hd4, 1);

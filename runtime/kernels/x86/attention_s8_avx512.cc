@@ -36,32 +36,39 @@ struct Tile {
   __m512* row_max;  // [kMR] per-lane running maxima of the scaled scores
 };
 
-// Q·Kᵀ over key panels p0 .. p0 + NV: s = (float(acc − 128·Σkq) · (sq·sk)) · scale into the
+// Q·Kᵀ over key panels p0 .. p0 + NV: s = (float(Σ(qq + 128)·kq − 128·Σkq) · (sq·sk)) · scale into the
 // tile's score rows, and the running maxima (lanes past nk count as −∞).
+// Every field it needs is read into a local first: a vector store may alias anything (the
+// __m512 types are may_alias), so fields read through `t` were reloaded after every store.
 __attribute__((always_inline)) inline void store_scores(const __m512i* c, int mr, int nv, const Tile& t,
                                                         int64_t p0) {
-  const FusedS8Layout& l = *t.l;
+  float* const s_rows = t.l->s;
+  const float* const deq_s = t.l->deq;
+  const int64_t nk = t.nk, nk16 = t.l->nk16;
+  const __m512 sc = _mm512_set1_ps(t.scale), neg_inf = _mm512_set1_ps(-INFINITY);
+  __m512 row_max[kMR];
+  for (int r = 0; r < mr; ++r) row_max[r] = t.row_max[r];
   for (int v = 0; v < nv; ++v) {
     const int64_t n = 16 * (p0 + v);
-    const __mmask16 live = mask16(t.nk - n);
-    const __m512i k128 = _mm512_load_si512(l.ksum128 + n);
-    const __m512 deq = _mm512_load_ps(l.deq + n);
+    const __mmask16 live = mask16(nk - n);
+    const bool whole = n + 16 <= nk;
+    const __m512 deq = _mm512_load_ps(deq_s + n);
     for (int r = 0; r < mr; ++r) {
-      const __m512i acc = _mm512_sub_epi32(c[r * nv + v], k128);
-      const __m512 s = _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(acc), deq), _mm512_set1_ps(t.scale));
-      _mm512_store_ps(l.s + r * l.nk16 + n, s);
-      t.row_max[r] = _mm512_max_ps(t.row_max[r], _mm512_mask_mov_ps(_mm512_set1_ps(-INFINITY), live, s));
+      const __m512 s = _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(c[r * nv + v]), deq), sc);
+      _mm512_store_ps(s_rows + r * nk16 + n, s);
+      row_max[r] = _mm512_max_ps(row_max[r], whole ? s : _mm512_mask_mov_ps(neg_inf, live, s));
     }
   }
+  for (int r = 0; r < mr; ++r) t.row_max[r] = row_max[r];
 }
 template <int MR, int NV>
 void scores_tile(const Tile& t, const uint8_t* qu, int64_t p0) {
   const FusedS8Layout& l = *t.l;
   const int64_t G = l.hd4 / 4;
   const int8_t* b = l.kp + p0 * G * 64;
-  __m512i c[MR * NV];
+  __m512i c[MR * NV];  // from −128·Σkq: the u8 queries' offset, subtracted before the first product
 #pragma GCC unroll 24
-  for (int i = 0; i < MR * NV; ++i) c[i] = _mm512_setzero_si512();
+  for (int i = 0; i < MR * NV; ++i) c[i] = _mm512_load_si512(l.neg_ksum128 + 16 * (p0 + i % NV));
   for (int64_t g = 0; g < G; ++g) {
     __m512i w[NV];
 #pragma GCC unroll 4
@@ -83,17 +90,24 @@ void scores_tile(const Tile& t, const uint8_t* qu, int64_t p0) {
 
 // P·V over channel panels p0 .. p0 + NV: out = (float(Σ pq·vq) · sv) · (1 / Σ pq), zeros
 // for a row whose Σ pq is 0 (scores that are not finite).
+// Locals first, as store_scores.
 __attribute__((always_inline)) inline void store_values(const __m512i* c, int mr, int nv, const Tile& t,
                                                         const int32_t* psum, int64_t p0, float* out, int64_t ldo) {
+  const float* const sv_all = t.l->sv;
+  const int64_t hd = t.hd;
+  __m512 inv[kMR];
+  bool zero[kMR];
+  for (int r = 0; r < mr; ++r) {
+    zero[r] = psum[r] <= 0;
+    inv[r] = _mm512_set1_ps(zero[r] ? 0.0f : 1.0f / static_cast<float>(psum[r]));
+  }
   for (int v = 0; v < nv; ++v) {
     const int64_t d = 16 * (p0 + v);
-    const __mmask16 live = mask16(t.hd - d);
-    const __m512 sv = _mm512_load_ps(t.l->sv + d);
+    const __mmask16 live = mask16(hd - d);
+    const __m512 sv = _mm512_load_ps(sv_all + d);
     for (int r = 0; r < mr; ++r) {
-      const __m512 inv = _mm512_set1_ps(psum[r] > 0 ? 1.0f / static_cast<float>(psum[r]) : 0.0f);
-      __m512 y = _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(c[r * nv + v]), sv), inv);
-      if (psum[r] <= 0) y = _mm512_setzero_ps();
-      _mm512_mask_storeu_ps(out + r * ldo + d, live, y);
+      const __m512 y = _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(c[r * nv + v]), sv), inv[r]);
+      _mm512_mask_storeu_ps(out + r * ldo + d, live, zero[r] ? _mm512_setzero_ps() : y);
     }
   }
 }
@@ -175,7 +189,7 @@ void pack_keys(const float* k, int64_t ldk, int64_t nk, int64_t hd, const FusedS
   for (int64_t p = 0; p < l.nk16 / 16; ++p) {
     __m512i sum = _mm512_setzero_si512();
     for (int64_t g = 0; g < G; ++g) sum = _mm512_dpbusd_epi32(sum, ones, _mm512_load_si512(l.kp + (p * G + g) * 64));
-    _mm512_store_si512(l.ksum128 + 16 * p, _mm512_slli_epi32(sum, 7));
+    _mm512_store_si512(l.neg_ksum128 + 16 * p, _mm512_sub_epi32(_mm512_setzero_si512(), _mm512_slli_epi32(sum, 7)));
   }
 }
 
