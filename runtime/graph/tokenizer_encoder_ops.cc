@@ -8,7 +8,6 @@
 #include "runtime/graph/tokenizer_ops.h"
 #include "runtime/kernels/ref/conv2d.h"
 #include "runtime/kernels/ref/norm_act.h"
-#include "runtime/kernels/ref/rope.h"
 
 namespace dtrt {
 
@@ -67,7 +66,7 @@ void Tokenizer::vit_rope(float* qkv, int64_t r, int64_t m) const {
       continue;
     }
     const int64_t run = min64(m - i, tokens - t), p = t - prefix;
-    ref::rope_rotate_half_f32(qkv + row * 3 * d, run, 3 * d, 2 * c.vit_heads, hd, rope_cos_ + p * half,
+    ks_->rope_rotate_half_f32(qkv + row * 3 * d, run, 3 * d, 2 * c.vit_heads, hd, rope_cos_ + p * half,
                               rope_sin_ + p * half, half);
     i += run;
   }
@@ -126,7 +125,7 @@ void Tokenizer::exec_vit_block(const Node& n) {
 // y = x + γ ⊙ t (LayerScale) or y = x + t when the block has none; rows of d.
 void Tokenizer::residual(const float* x, const float* t, const float* gamma, int64_t rows, float* y) const {
   const int64_t d = cfg_.vit_dim;
-  if (gamma) return ref::layerscale_add_f32(x, t, gamma, rows, d, y);
+  if (gamma) return ks_->layerscale_add_f32(x, t, gamma, rows, d, y);
   ks_->add_f32(x, t, y, rows * d);
 }
 

@@ -70,6 +70,11 @@ struct KernelSet {
   void (*layernorm_f32)(const float* x, int64_t rows, int64_t C, const float* gamma, const float* beta, float eps,
                         float* y);
   void (*add_f32)(const float* a, const float* b, float* y, int64_t n);
+  // The ViT's LayerScale residual y = x + γ ⊙ t over rows of C (ref::layerscale_add_f32; y may
+  // be x) and DINOv3's RoPE in place (ref::rope_rotate_half_f32): both bit-exact.
+  void (*layerscale_add_f32)(const float* x, const float* t, const float* gamma, int64_t rows, int64_t C, float* y);
+  void (*rope_rotate_half_f32)(float* x, int64_t rows, int64_t ldx, int64_t heads, int64_t hd, const float* cos_t,
+                               const float* sin_t, int64_t ldcs);
   // Multi-scale deformable attention over head-major values (ref::msda_hm_f32).
   void (*msda_hm_f32)(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& levels, int64_t heads,
                       int64_t hd, const float* loc, const float* aw, int64_t nq, int64_t P, float* out,

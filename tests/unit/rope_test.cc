@@ -1,12 +1,15 @@
 // DINOv3's RoPE (runtime/kernels/ref/rope.h) and LayerScale (ref::layerscale_add_f32)
 // against formulas written here in double precision, and the property RoPE exists for:
-// after rotation, q·k depends only on the offset between the two patches.
+// after rotation, q·k depends only on the offset between the two patches. Then every kernel
+// set's versions against the references, bit for bit.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <vector>
 
+#include "runtime/kernels/dispatch.h"
 #include "runtime/kernels/ref/norm_act.h"
 #include "runtime/kernels/ref/rope.h"
 
@@ -113,6 +116,43 @@ TEST(LayerScale, AddsTheScaledBranch) {
   std::vector<float> inplace = x;  // y may alias x (the block does)
   ref::layerscale_add_f32(inplace.data(), t.data(), g.data(), rows, C, inplace.data());
   EXPECT_EQ(inplace, y);
+}
+
+std::vector<const kern::KernelSet*> every_set() {
+  const kern::KernelSet* all[kern::kMaxKernelSets];
+  return std::vector<const kern::KernelSet*>(all, all + kern::available_kernels(all, kern::kMaxKernelSets));
+}
+
+// Odd half-heads (tails of a vector), several heads per row, row strides past the heads,
+// and values that would round differently under an FMA.
+TEST(RopeKernels, EverySetIsBitExactWithTheReference) {
+  std::mt19937 rng(11);
+  for (const kern::KernelSet* ks : every_set())
+    for (int64_t hd : {2, 6, 34, 64, 96})
+      for (int64_t heads : {1, 12}) {
+        const int64_t rows = 5, ldx = heads * hd + 3, half = hd / 2, ldcs = half + 1;
+        const std::vector<float> x = randv(rng, rows * ldx), c = randv(rng, rows * ldcs), s = randv(rng, rows * ldcs);
+        std::vector<float> want = x, got = x;
+        ref::rope_rotate_half_f32(want.data(), rows, ldx, heads, hd, c.data(), s.data(), ldcs);
+        ks->rope_rotate_half_f32(got.data(), rows, ldx, heads, hd, c.data(), s.data(), ldcs);
+        ASSERT_EQ(std::memcmp(want.data(), got.data(), want.size() * sizeof(float)), 0)
+            << ks->name << " hd " << hd << " heads " << heads;
+      }
+}
+
+TEST(LayerScaleKernels, EverySetIsBitExactWithTheReference) {
+  std::mt19937 rng(12);
+  for (const kern::KernelSet* ks : every_set())
+    for (int64_t C : {1, 7, 16, 33, 384}) {
+      const int64_t rows = 4;
+      const std::vector<float> x = randv(rng, rows * C), t = randv(rng, rows * C), g = randv(rng, C);
+      std::vector<float> want(x.size()), got(x.size()), inplace = x;
+      ref::layerscale_add_f32(x.data(), t.data(), g.data(), rows, C, want.data());
+      ks->layerscale_add_f32(x.data(), t.data(), g.data(), rows, C, got.data());
+      ks->layerscale_add_f32(inplace.data(), t.data(), g.data(), rows, C, inplace.data());
+      ASSERT_EQ(std::memcmp(want.data(), got.data(), want.size() * sizeof(float)), 0) << ks->name << " C " << C;
+      ASSERT_EQ(std::memcmp(want.data(), inplace.data(), want.size() * sizeof(float)), 0) << ks->name << " in place";
+    }
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 
 #include "runtime/kernels/dispatch.h"
 #include "runtime/kernels/ref/norm_act.h"
+#include "runtime/kernels/ref/rope.h"
 
 namespace dtrt {
 namespace kern {
@@ -71,6 +72,8 @@ constexpr KernelSet arm_set(const char* name, uint32_t needs, decltype(KernelSet
       .gelu_f32 = neon::gelu_f32,
       .layernorm_f32 = neon::layernorm_f32,
       .add_f32 = ref::add_f32,
+      .layerscale_add_f32 = ref::layerscale_add_f32,
+      .rope_rotate_half_f32 = ref::rope_rotate_half_f32,
       .msda_hm_f32 = neon::msda_hm_f32,
       .exp_rows_f32 = neon::exp_rows_f32,
       .quantize_rows_s8 = neon::quantize_rows_s8,

@@ -7,6 +7,7 @@
 #include "runtime/kernels/ref/msda.h"
 #include "runtime/kernels/ref/norm_act.h"
 #include "runtime/kernels/ref/preprocess.h"
+#include "runtime/kernels/ref/rope.h"
 
 namespace dtrt {
 namespace kern {
@@ -38,6 +39,8 @@ const KernelSet kScalar = {
     .gelu_f32 = ref::gelu_f32,
     .layernorm_f32 = ref::layernorm_f32,
     .add_f32 = ref::add_f32,
+    .layerscale_add_f32 = ref::layerscale_add_f32,
+    .rope_rotate_half_f32 = ref::rope_rotate_half_f32,
     .msda_hm_f32 = ref::msda_hm_f32,
     .exp_rows_f32 = ref::exp_rows_f32,
     .quantize_rows_s8 = ref::quantize_rows_s8,

@@ -1,6 +1,6 @@
-// DINOv3's 2D rotary position embedding (docs/model.md §1), fp32, scalar. The graph calls
-// these directly (no per-ISA versions: the rotation is O(tokens·d) beside the ViT's O(tokens·d²)
-// Linears and attention).
+// DINOv3's 2D rotary position embedding (docs/model.md §1), fp32, scalar: the definition of
+// KernelSet::rope_rotate_half_f32, which the graph calls (x86-avx512 has a vector one; in an
+// int8 ViT the scalar rotation was ≈ 2 % of the frame).
 //
 //   rope_tables_dinov3: for an hp × wp patch grid (patch p = py·wp + px) and head dim hd,
 //     cy = 2(py + ½)/hp − 1, cx = 2(px + ½)/wp − 1           patch centres, [−1, 1] per axis

@@ -64,6 +64,15 @@ inline __m128i quant16v(__m512 v) {
   return _mm512_cvtepi32_epi8(_mm512_cvtps_epi32(v));
 }
 
+// w·s rounded as its own operation: the barrier keeps GCC from contracting it into an FMA
+// with the add that follows (the references are built without FMA). The heads' depthwise
+// conv and resize, the LayerScale residual and RoPE use it to stay bit-exact.
+inline __m512 product(__m512 w, __m512 s) {
+  __m512 p = _mm512_mul_ps(w, s);
+  __asm__("" : "+v"(p));
+  return p;
+}
+
 // exp(x): x = n·ln2 + r, |r| ≤ ln2/2, degree-6 polynomial (Cephes expf), 2^n by scalef. The
 // row kernels (norm_act_avx512.cc) and the fused int8 attention share it, so the two int8
 // attentions round their exponentials alike.

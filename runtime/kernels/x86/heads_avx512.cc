@@ -25,14 +25,6 @@ inline __mmask16 tail_mask(int64_t left) {
   return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
 }
 
-// w·s rounded as its own operation: the barrier keeps GCC from contracting it into an FMA
-// with the add that follows (the references are built without FMA).
-inline __m512 product(__m512 w, __m512 s) {
-  __m512 p = _mm512_mul_ps(w, s);
-  __asm__("" : "+v"(p));
-  return p;
-}
-
 // Output rows [y0, y1) of channels [c0, c0 + n) (n ≤ kBlock); wt [9][kBlock] the block's
 // weights by tap, b [kBlock] its bias.
 void depthwise_block(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* wt, const float* b,

@@ -4,6 +4,7 @@
 #include "runtime/kernels/cpu_features.h"
 #include "runtime/kernels/ref/norm_act.h"
 #include "runtime/kernels/ref/preprocess.h"
+#include "runtime/kernels/ref/rope.h"
 #include "runtime/kernels/x86/kernels_x86.h"
 
 namespace dtrt {
@@ -21,6 +22,8 @@ const KernelSet kAvx2 = {
     .gelu_f32 = ref::gelu_f32,
     .layernorm_f32 = ref::layernorm_f32,
     .add_f32 = ref::add_f32,
+    .layerscale_add_f32 = ref::layerscale_add_f32,
+    .rope_rotate_half_f32 = ref::rope_rotate_half_f32,
     .msda_hm_f32 = ref::msda_hm_f32,
     .exp_rows_f32 = ref::exp_rows_f32,
     .quantize_rows_s8 = ref::quantize_rows_s8,

@@ -33,6 +33,9 @@ namespace avx512 {
 DTRT_X86_KERNELS
 void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
 void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
+void layerscale_add_f32(const float* x, const float* t, const float* gamma, int64_t rows, int64_t C, float* y);
+void rope_rotate_half_f32(float* x, int64_t rows, int64_t ldx, int64_t heads, int64_t hd, const float* cos_t,
+                          const float* sin_t, int64_t ldcs);
 // The fused int8 attention head (attention_s8_avx512.cc; ref::attention_head_s8's semantics).
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,

@@ -1,5 +1,5 @@
 // AVX-512 row kernels: softmax and row exponentials (vector exp), exact-GELU (vector erf),
-// LayerNorm, add.
+// LayerNorm, add, the LayerScale residual.
 // References: runtime/kernels/ref/norm_act.h. Float paths; tolerances in
 // tests/unit/gemm_simd_test.cc (exp: 2e-7 relative, erf: 3e-7 absolute, LayerNorm 1e-5).
 #include "runtime/kernels/x86/avx512_common.h"
@@ -117,6 +117,16 @@ void add_f32(const float* a, const float* b, float* y, int64_t n) {
     const __mmask16 k = tail_mask(n - i);
     _mm512_mask_storeu_ps(y + i, k, _mm512_add_ps(_mm512_maskz_loadu_ps(k, a + i), _mm512_maskz_loadu_ps(k, b + i)));
   }
+}
+
+// Bit-exact with the reference: γ·t rounded before the add (product(), no FMA).
+void layerscale_add_f32(const float* x, const float* t, const float* gamma, int64_t rows, int64_t C, float* y) {
+  for (int64_t r = 0; r < rows; ++r)
+    for (int64_t c = 0; c < C; c += 16) {
+      const __mmask16 k = tail_mask(C - c);
+      const __m512 gt = product(_mm512_maskz_loadu_ps(k, gamma + c), _mm512_maskz_loadu_ps(k, t + r * C + c));
+      _mm512_mask_storeu_ps(y + r * C + c, k, _mm512_add_ps(_mm512_maskz_loadu_ps(k, x + r * C + c), gt));
+    }
 }
 
 }  // namespace avx512
