@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "runtime/graph/heads.h"
 #include "runtime/graph/tokenizer.h"
 #include "runtime/graph/tokenizer_ops.h"
 #include "runtime/kernels/ref/conv2d.h"
@@ -191,19 +192,9 @@ void Tokenizer::exec_conv(const Node& n) {
   const tok::ConvScratch s = tok::conv3x3_scratch(c, workers());
   parallel(static_cast<int>(c.n_cams * per_cam), [&](int t, int wk) {
     const int64_t cam = t / per_cam, p0 = (t % per_cam) * kRows, m = min64(Ho * Wo - p0, kRows);
-    const float* src = f(in) + cam * H * W * Ci;
-    float* col = s.s.worker_part(f(n.scratch), wk, s.cols);  // [kRows][Ci·9]
-    for (int64_t i = 0; i < m; ++i) {
-      const int64_t oy = (p0 + i) / Wo, ox = (p0 + i) % Wo;
-      float* row = col + i * 9 * Ci;
-      for (int ky = 0; ky < 3; ++ky)
-        for (int kx = 0; kx < 3; ++kx) {
-          const int64_t iy = oy * stride - 1 + ky, ix = ox * stride - 1 + kx;
-          const bool inside = iy >= 0 && iy < H && ix >= 0 && ix < W;
-          const float* src_px = src + (iy * W + ix) * Ci;
-          for (int64_t ch = 0; ch < Ci; ++ch) row[ch * 9 + ky * 3 + kx] = inside ? src_px[ch] : 0.0f;
-        }
-    }
+    float* col = s.s.worker_part(f(n.scratch), wk, s.cols);  // [kRows][Ci·9], (ci, ky, kx) order
+    // The decoder heads' im2col (the same rows; a vector one on x86-avx512, bit-identical).
+    heads::im2col3x3(*ks_, heads::whole_map(f(in) + cam * H * W * Ci, H, W, Ci), stride, Wo, p0, m, false, col);
     linear(l, col, m, 9 * Ci, f(out) + (cam * Ho * Wo + p0) * C, C, Act::kNone, wk);
   });
 }
