@@ -12,6 +12,7 @@
 #include <cstring>
 
 #include "runtime/kernels/arm/kernels_arm.h"
+#include "runtime/kernels/exp_poly.h"
 
 namespace dtrt {
 namespace kern {
@@ -28,24 +29,20 @@ inline float32x4_t rounded_product(float32x4_t a, float32x4_t b) {
   return p;
 }
 
-// exp(x): x = n·ln2 + r, |r| ≤ ln2/2, degree-6 polynomial (Cephes expf), then ·2^n through
-// the exponent bits: n ∈ [−127, 127] after the clamp; n = −127 (x near −88, a result below
-// FLT_MIN) gives 0 instead of a denormal.
+// exp(x) (runtime/kernels/exp_poly.h), then ·2^n through the exponent bits: n ∈ [−127, 127]
+// after the clamp; n = −127 (x near −88, a result below FLT_MIN) gives 0 instead of a denormal.
 inline float32x4_t exp_ps(float32x4_t x) {
-  x = vminq_f32(vmaxq_f32(x, vdupq_n_f32(-88.0f)), vdupq_n_f32(88.0f));
-  const float32x4_t n = vrndnq_f32(vmulq_f32(x, vdupq_n_f32(1.44269504088896341f)));
-  float32x4_t r = vfmsq_f32(x, n, vdupq_n_f32(0.693359375f));
-  r = vfmsq_f32(r, n, vdupq_n_f32(-2.12194440e-4f));
-  float32x4_t p = vdupq_n_f32(1.9875691500e-4f);
-  p = vfmaq_f32(vdupq_n_f32(1.3981999507e-3f), p, r);
-  p = vfmaq_f32(vdupq_n_f32(8.3334519073e-3f), p, r);
-  p = vfmaq_f32(vdupq_n_f32(4.1665795894e-2f), p, r);
-  p = vfmaq_f32(vdupq_n_f32(1.6666665459e-1f), p, r);
-  p = vfmaq_f32(vdupq_n_f32(5.0000001201e-1f), p, r);
+  namespace e = exp_poly;
+  x = vminq_f32(vmaxq_f32(x, vdupq_n_f32(-e::kClamp)), vdupq_n_f32(e::kClamp));
+  const float32x4_t n = vrndnq_f32(vmulq_f32(x, vdupq_n_f32(e::kLog2e)));
+  float32x4_t r = vfmsq_f32(x, n, vdupq_n_f32(e::kLn2Hi));
+  r = vfmsq_f32(r, n, vdupq_n_f32(e::kLn2Lo));
+  float32x4_t p = vdupq_n_f32(e::kP[0]);
+  for (int i = 1; i < 6; ++i) p = vfmaq_f32(vdupq_n_f32(e::kP[i]), p, r);
   p = vfmaq_f32(vaddq_f32(r, vdupq_n_f32(1.0f)), p, vmulq_f32(r, r));
-  const int32x4_t e = vaddq_s32(vcvtq_s32_f32(n), vdupq_n_s32(127));
-  const uint32x4_t normal = vcgtq_s32(e, vdupq_n_s32(0));
-  const float32x4_t two_n = vreinterpretq_f32_s32(vshlq_n_s32(e, 23));
+  const int32x4_t ex = vaddq_s32(vcvtq_s32_f32(n), vdupq_n_s32(127));
+  const uint32x4_t normal = vcgtq_s32(ex, vdupq_n_s32(0));
+  const float32x4_t two_n = vreinterpretq_f32_s32(vshlq_n_s32(ex, 23));
   return vbslq_f32(normal, vmulq_f32(p, two_n), vdupq_n_f32(0.0f));
 }
 

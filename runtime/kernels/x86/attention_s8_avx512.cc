@@ -61,6 +61,10 @@ __attribute__((always_inline)) inline void store_scores(const __m512i* c, int mr
   }
   for (int r = 0; r < mr; ++r) t.row_max[r] = row_max[r];
 }
+// The register tile's loop is written out here and in values_tile (and in gemm_s8_avx512.cc's
+// tile_s8) rather than shared: through a helper that handed the sums back by pointer or to
+// a lambda, GCC 12 kept all 24 accumulators in memory and stored them on every group
+// (measured: the score tile then ran at a third of the value tile's rate).
 template <int MR, int NV>
 void scores_tile(const Tile& t, const uint8_t* qu, int64_t p0) {
   const FusedS8Layout& l = *t.l;

@@ -16,6 +16,8 @@
 
 #include <cstdint>
 
+#include "runtime/kernels/exp_poly.h"
+
 #if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
     !defined(__AVX512BF16__)
 #error "avx512_common.h: the including file must be built with the AVX-512 flags (Makefile X86_AVX512_FLAGS)"
@@ -73,23 +75,18 @@ inline __m512 product(__m512 w, __m512 s) {
   return p;
 }
 
-// exp(x): x = n·ln2 + r, |r| ≤ ln2/2, degree-6 polynomial (Cephes expf), 2^n by scalef. The
-// row kernels (norm_act_avx512.cc) and the fused int8 attention share it, so the two int8
-// attentions round their exponentials alike.
+// exp(x) (runtime/kernels/exp_poly.h), 2^n by scalef. The row kernels (norm_act_avx512.cc) and
+// the fused int8 attention share it, so the two int8 attentions round their exponentials alike.
 inline __m512 exp_ps(__m512 x) {
-  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-88.0f)), _mm512_set1_ps(88.0f));
-  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
+  namespace e = exp_poly;
+  x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-e::kClamp)), _mm512_set1_ps(e::kClamp));
+  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(e::kLog2e)),
                                         _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693359375f), x);
-  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.12194440e-4f), r);
-  __m512 p = _mm512_set1_ps(1.9875691500e-4f);
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.3981999507e-3f));
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
-  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
-  const __m512 r2 = _mm512_mul_ps(r, r);
-  p = _mm512_fmadd_ps(p, r2, _mm512_add_ps(r, _mm512_set1_ps(1.0f)));
+  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(e::kLn2Hi), x);
+  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(e::kLn2Lo), r);
+  __m512 p = _mm512_set1_ps(e::kP[0]);
+  for (int i = 1; i < 6; ++i) p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(e::kP[i]));
+  p = _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), _mm512_add_ps(r, _mm512_set1_ps(1.0f)));
   return _mm512_scalef_ps(p, n);
 }
 
