@@ -14,6 +14,9 @@
 namespace dtrt {
 namespace kern {
 
+// Query rows per register tile of the x86 fused head: its scratch holds this many score rows.
+constexpr int64_t kFusedS8TileRows = 6;
+
 struct FusedS8Layout {
   int64_t nk4, nk16, hd4, hd16;  // nk and hd rounded up to 4 and 16
   int8_t* kp;        // [nk16/16][hd4/4][16][4] keys, per-row int8 (0 past hd)
@@ -30,7 +33,7 @@ struct FusedS8Layout {
   size_t bytes;      // everything, with room to align the base to 64 bytes
 };
 
-// base null: sizes only. block = ref::kAttnBlockS8, mr = the kernel's rows per tile.
+// base null: sizes only. block = ref::kAttnBlockS8, mr = the kernel's rows per tile (kFusedS8TileRows).
 inline FusedS8Layout fused_s8_layout(void* base, int64_t nk, int64_t hd, int64_t block, int64_t mr) {
   FusedS8Layout l;
   l.nk4 = (nk + 3) / 4 * 4;

@@ -190,11 +190,10 @@ S8AttnScratch s8_attn_layout(void* base, int64_t nk, int64_t hd) {
 }
 }  // namespace
 
-// The larger of the composite's and the fused kernel's (kFusedS8Rows: x86's tile rows).
+// The larger of the composite's and the fused kernel's.
 size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd) {
-  constexpr int64_t kFusedS8Rows = 6;
   const size_t composite = s8_attn_layout(nullptr, nk, hd).bytes;
-  const size_t fused = fused_s8_layout(nullptr, nk, hd, ref::kAttnBlockS8, kFusedS8Rows).bytes;
+  const size_t fused = fused_s8_layout(nullptr, nk, hd, ref::kAttnBlockS8, kFusedS8TileRows).bytes;
   return composite > fused ? composite : fused;
 }
 

@@ -24,7 +24,7 @@ namespace avx512 {
 
 namespace {
 
-constexpr int kMR = 6;  // query rows per register tile, in both products
+constexpr int kMR = static_cast<int>(kFusedS8TileRows);  // query rows per register tile, in both products
 constexpr int kNV = 4;  // vectors of 16 (keys in Q·Kᵀ, channels in P·V): kMR·kNV = 24 accumulators
 constexpr int64_t kBlock = ref::kAttnBlockS8;
 
