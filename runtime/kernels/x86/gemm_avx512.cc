@@ -42,7 +42,7 @@ void pack_f32(const float* x, int64_t mc, int64_t K, int64_t ldx, float* pk, boo
     const float* src = x + p * kP * ldx;
     for (int64_t k0 = 0; k0 < K; k0 += 16) {
       const int64_t left = K - k0;
-      const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+      const __mmask16 mk = mask16(left);
       __m512 r[16];
       for (int i = 0; i < 16; ++i) r[i] = i < rows ? _mm512_maskz_loadu_ps(mk, src + i * ldx + k0) : _mm512_setzero_ps();
       if (to_bf16)
@@ -192,7 +192,7 @@ void linear_bf16_widen(const float* x, int64_t M, int64_t K, int64_t ldx, const 
         float* dst = strip + j * K;
         for (int64_t k = 0; k < K; k += 16) {
           const int64_t left = K - k;
-          const __mmask16 mk = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+          const __mmask16 mk = mask16(left);
           const __m512i h = _mm512_cvtepu16_epi32(_mm256_maskz_loadu_epi16(mk, src + k));
           _mm512_mask_storeu_ps(dst + k, mk, _mm512_castsi512_ps(_mm512_slli_epi32(h, 16)));
         }
@@ -251,7 +251,7 @@ void gemm_nn_f32(const float* a, int64_t M, int64_t K, int64_t lda, const float*
     __mmask16 mk[4];
     for (int v = 0; v < 4; ++v) {
       const int64_t left = nn - v * 16;
-      mk[v] = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
+      mk[v] = mask16(left);
     }
     for (int64_t m0 = 0; m0 < M; m0 += MR) {
       const int mr = M - m0 < MR ? static_cast<int>(M - m0) : MR;

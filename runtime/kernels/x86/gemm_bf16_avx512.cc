@@ -40,11 +40,6 @@ constexpr int kP = 16;  // rows per panel
 
 inline int64_t panels(int64_t m) { return (m + kP - 1) / kP; }
 
-inline __mmask16 lanes(int64_t left) {  // the first min(left, 16) lanes (none when left ≤ 0)
-  return left >= 16 ? static_cast<__mmask16>(0xffff)
-                    : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
-}
-
 // --- Input packing: [K2][16] 32-bit bf16 pairs per panel ---------------------------------
 
 // Per row, 32 inputs become 16 pairs (vcvtne2ps2bf16: element 2j in the low half of dword
@@ -57,7 +52,7 @@ void pack_bf16(const float* x, int64_t mc, int64_t K, int64_t ldx, uint32_t* pk)
     const int64_t rows = mc - p * kP < kP ? mc - p * kP : kP;
     const float* src = x + p * kP * ldx;
     for (int64_t k0 = 0; k0 < K; k0 += 32) {
-      const __mmask16 lo = lanes(K - k0), hi = lanes(K - k0 - 16);
+      const __mmask16 lo = mask16(K - k0), hi = mask16(K - k0 - 16);
       __m512 r[16];
       for (int i = 0; i < 16; ++i) {
         if (i >= rows) {
@@ -123,7 +118,7 @@ void tile_dot(const uint32_t* pk, int64_t K2, int64_t K, const uint16_t* w0, con
 template <int NP, int NR>
 void store_dot(__m512* acc, int nr, int64_t m0, int64_t mc, int64_t n0, const float* bias, Act act, float* y,
                int64_t ldy) {
-  const __mmask16 cols = lanes(nr);
+  const __mmask16 cols = mask16(nr);
   for (int p = 0; p < NP; ++p) {
     __m512 r[16];
     for (int j = 0; j < 16; ++j) {

@@ -21,16 +21,13 @@ namespace {
 constexpr int64_t kBlockVecs = 4;  // channels per block: 4 vectors, whose 9 taps' weights stay in L1
 constexpr int64_t kBlock = 16 * kBlockVecs;
 
-inline __mmask16 tail_mask(int64_t left) {
-  return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
-}
 
 // Output rows [y0, y1) of channels [c0, c0 + n) (n ≤ kBlock); wt [9][kBlock] the block's
 // weights by tap, b [kBlock] its bias.
 void depthwise_block(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* wt, const float* b,
                      int64_t c0, int64_t n, int64_t y0, int64_t y1, float* out) {
   __mmask16 m[kBlockVecs];
-  for (int64_t j = 0; j < kBlockVecs; ++j) m[j] = tail_mask(n - 16 * j > 0 ? n - 16 * j : 0);
+  for (int64_t j = 0; j < kBlockVecs; ++j) m[j] = mask16(n - 16 * j > 0 ? n - 16 * j : 0);
   for (int64_t y = y0; y < y1; ++y)
     for (int64_t x = 0; x < W; ++x) {
       __m512 acc[kBlockVecs];
@@ -150,7 +147,7 @@ void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const i
                  d = _mm512_set1_ps(w11[i]);
     float* o = out + i * C;
     for (int64_t ch = 0; ch < C; ch += 16) {
-      const __mmask16 m = tail_mask(C - ch);
+      const __mmask16 m = mask16(C - ch);
       __m512 v = product(a, _mm512_maskz_loadu_ps(m, s00 + ch));
       v = _mm512_add_ps(v, product(b, _mm512_maskz_loadu_ps(m, s01 + ch)));
       v = _mm512_add_ps(v, product(c, _mm512_maskz_loadu_ps(m, s10 + ch)));

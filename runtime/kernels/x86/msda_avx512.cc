@@ -48,7 +48,7 @@ void msda_qh_vec(const float* value_h, int64_t hd, int T, const float* loc, cons
   const __m512i hdv = _mm512_set1_epi32(static_cast<int32_t>(hd));
   for (int g = 0; g < (T + 15) / 16; ++g) {
     const int left = T - 16 * g;
-    const __mmask16 lane = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
+    const __mmask16 lane = mask16(left);
     const __mmask16 lane2 = left >= 8 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << (2 * left)) - 1u);
     const __mmask16 lane3 = left >= 16 ? static_cast<__mmask16>(0xffff)
                                        : static_cast<__mmask16>(left > 8 ? (1u << (2 * (left - 8))) - 1u : 0u);
@@ -115,7 +115,7 @@ void msda_hm_f32(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& l
   __mmask16 mk[4];
   for (int i = 0; i < 4; ++i) {
     const int64_t left = hd - 16 * i;
-    mk[i] = left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>(left > 0 ? (1u << left) - 1u : 0u);
+    mk[i] = mask16(left);
   }
   const int64_t C = heads * hd;
   if (lv.L * P <= 32) {  // the vector path: per-lane level tables for the L·P taps

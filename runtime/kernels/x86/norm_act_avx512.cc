@@ -14,9 +14,6 @@ namespace avx512 {
 
 namespace {
 
-inline __mmask16 tail_mask(int64_t left) {
-  return left >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << left) - 1u);
-}
 
 // erf(x), Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7), odd extension.
 inline __m512 erf_ps(__m512 x) {
@@ -43,19 +40,19 @@ void softmax_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
     float* xr = x + r * ld;
     __m512 mx = _mm512_set1_ps(-INFINITY);
     for (int64_t i = 0; i < n; i += 16)
-      mx = _mm512_max_ps(mx, _mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), tail_mask(n - i), xr + i));
+      mx = _mm512_max_ps(mx, _mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), mask16(n - i), xr + i));
     const float m = _mm512_reduce_max_ps(mx) * scale;
     const __m512 vm = _mm512_set1_ps(m);
     __m512 sum = _mm512_setzero_ps();
     for (int64_t i = 0; i < n; i += 16) {
-      const __mmask16 k = tail_mask(n - i);
+      const __mmask16 k = mask16(n - i);
       const __m512 e = exp_ps(_mm512_fmsub_ps(_mm512_maskz_loadu_ps(k, xr + i), sc, vm));
       sum = _mm512_add_ps(sum, _mm512_maskz_mov_ps(k, e));
       _mm512_mask_storeu_ps(xr + i, k, e);
     }
     const __m512 inv = _mm512_set1_ps(1.0f / _mm512_reduce_add_ps(sum));
     for (int64_t i = 0; i < n; i += 16) {
-      const __mmask16 k = tail_mask(n - i);
+      const __mmask16 k = mask16(n - i);
       _mm512_mask_storeu_ps(xr + i, k, _mm512_mul_ps(_mm512_maskz_loadu_ps(k, xr + i), inv));
     }
   }
@@ -70,10 +67,10 @@ void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
     if (n <= 0) continue;
     __m512 mx = _mm512_set1_ps(-INFINITY);
     for (int64_t i = 0; i < n; i += 16)
-      mx = _mm512_max_ps(mx, _mm512_mul_ps(_mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), tail_mask(n - i), xr + i), sc));
+      mx = _mm512_max_ps(mx, _mm512_mul_ps(_mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), mask16(n - i), xr + i), sc));
     const __m512 vm = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
     for (int64_t i = 0; i < n; i += 16) {
-      const __mmask16 k = tail_mask(n - i);
+      const __mmask16 k = mask16(n - i);
       _mm512_mask_storeu_ps(xr + i, k, exp_ps(_mm512_sub_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(k, xr + i), sc), vm)));
     }
   }
@@ -81,7 +78,7 @@ void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
 
 void gelu_f32(float* x, int64_t n) {
   for (int64_t i = 0; i < n; i += 16) {
-    const __mmask16 k = tail_mask(n - i);
+    const __mmask16 k = mask16(n - i);
     const __m512 v = _mm512_maskz_loadu_ps(k, x + i);
     const __m512 e = erf_ps(_mm512_mul_ps(v, _mm512_set1_ps(0.70710678118654752f)));
     _mm512_mask_storeu_ps(x + i, k, _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), v), _mm512_add_ps(e, _mm512_set1_ps(1.0f))));
@@ -93,19 +90,19 @@ void layernorm_f32(const float* x, int64_t rows, int64_t C, const float* gamma, 
     const float* xr = x + r * C;
     float* yr = y + r * C;
     __m512 s = _mm512_setzero_ps();
-    for (int64_t c = 0; c < C; c += 16) s = _mm512_add_ps(s, _mm512_maskz_loadu_ps(tail_mask(C - c), xr + c));
+    for (int64_t c = 0; c < C; c += 16) s = _mm512_add_ps(s, _mm512_maskz_loadu_ps(mask16(C - c), xr + c));
     const float mean = _mm512_reduce_add_ps(s) / static_cast<float>(C);
     const __m512 vm = _mm512_set1_ps(mean);
     __m512 v = _mm512_setzero_ps();
     for (int64_t c = 0; c < C; c += 16) {
-      const __mmask16 k = tail_mask(C - c);
+      const __mmask16 k = mask16(C - c);
       const __m512 d = _mm512_maskz_sub_ps(k, _mm512_maskz_loadu_ps(k, xr + c), vm);
       v = _mm512_fmadd_ps(d, d, v);
     }
     const float inv = 1.0f / std::sqrt(_mm512_reduce_add_ps(v) / static_cast<float>(C) + eps);
     const __m512 vi = _mm512_set1_ps(inv);
     for (int64_t c = 0; c < C; c += 16) {
-      const __mmask16 k = tail_mask(C - c);
+      const __mmask16 k = mask16(C - c);
       const __m512 d = _mm512_mul_ps(_mm512_sub_ps(_mm512_maskz_loadu_ps(k, xr + c), vm), vi);
       _mm512_mask_storeu_ps(yr + c, k, _mm512_fmadd_ps(d, _mm512_maskz_loadu_ps(k, gamma + c), _mm512_maskz_loadu_ps(k, beta + c)));
     }
@@ -114,7 +111,7 @@ void layernorm_f32(const float* x, int64_t rows, int64_t C, const float* gamma, 
 
 void add_f32(const float* a, const float* b, float* y, int64_t n) {
   for (int64_t i = 0; i < n; i += 16) {
-    const __mmask16 k = tail_mask(n - i);
+    const __mmask16 k = mask16(n - i);
     _mm512_mask_storeu_ps(y + i, k, _mm512_add_ps(_mm512_maskz_loadu_ps(k, a + i), _mm512_maskz_loadu_ps(k, b + i)));
   }
 }
@@ -123,7 +120,7 @@ void add_f32(const float* a, const float* b, float* y, int64_t n) {
 void layerscale_add_f32(const float* x, const float* t, const float* gamma, int64_t rows, int64_t C, float* y) {
   for (int64_t r = 0; r < rows; ++r)
     for (int64_t c = 0; c < C; c += 16) {
-      const __mmask16 k = tail_mask(C - c);
+      const __mmask16 k = mask16(C - c);
       const __m512 gt = product(_mm512_maskz_loadu_ps(k, gamma + c), _mm512_maskz_loadu_ps(k, t + r * C + c));
       _mm512_mask_storeu_ps(y + r * C + c, k, _mm512_add_ps(_mm512_maskz_loadu_ps(k, x + r * C + c), gt));
     }
