@@ -184,8 +184,8 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
   const MaskedS8Scratch l = masked_s8_layout(scratch, largest_tile(t.q_start, t.n_qt), nk, hd);
   ks.quantize_rows_s8(k, nk, hd, ldk, l.kq, hd, l.sk);
   ref::weight_row_sums_s8(l.kq, nk, hd, l.ksum);
-  // Straight into Vᵀ's int8 (kern::attention_s8 transposes to fp32 first; that is T·hd more
-  // floats of scratch here).
+  // Straight into Vᵀ's int8 (kern::attention_s8_composite transposes to fp32 first; that is
+  // T·hd more floats of scratch here).
   ref::quantize_value_channels_s8(v, ldv, nk, hd, l.vq, 1, nk, l.deq_v);
   l.deq_v[hd] = 1.0f;
   const uint8_t* gathered = nullptr;  // the summary row whose allowed values vg holds

@@ -222,7 +222,7 @@ void pack_values(const float* v, int64_t ldv, int64_t nk, int64_t hd, const Fuse
     const __m512 inv = _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ),
                                            _mm512_set1_ps(1.0f), sv);
     auto row = [&](int64_t j) {
-      return j < nk ? quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(md, v + j * ldv + d0), inv)) : _mm_setzero_si128();
+      return j < nk ? quant16(v + j * ldv + d0, inv, md) : _mm_setzero_si128();
     };
     for (int64_t j = 0; j < nk; j += 4)
       store_interleaved(row(j), row(j + 1), row(j + 2), row(j + 3), l.vp + (j / 4 * l.hd16 + d0) * 4);
@@ -231,20 +231,10 @@ void pack_values(const float* v, int64_t ldv, int64_t nk, int64_t hd, const Fuse
 
 // --- Per block of queries and per tile ----------------------------------------------------
 
-// The block's queries as u8 rows (q + 128; 128 past hd) and deq = sq·sk (as
-// kern::query_block_scale_s8 and the u8 pack of the int8 Linear).
-void quantize_block(const float* q, int64_t ldq, int64_t m, int64_t hd, const FusedS8Layout& l) {
-  quantize_rows_s8(q, m, hd, ldq, nullptr, 0, l.qs);
-  float sq = 0.0f;
-  for (int64_t i = 0; i < m; ++i) sq = l.qs[i] > sq ? l.qs[i] : sq;
-  sq = sq > 0.0f ? sq : 1.0f;
-  const __m512 inv = _mm512_set1_ps(1.0f / sq);
-  const __m128i offset = _mm_set1_epi8(static_cast<char>(0x80));
-  for (int64_t i = 0; i < m; ++i)
-    for (int64_t d = 0; d < l.hd4; d += 16) {
-      const __m128i qq = quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(mask16(hd - d), q + i * ldq + d), inv));
-      _mm_mask_storeu_epi8(l.qu + i * l.hd4 + d, mask16(l.hd4 - d), _mm_xor_si128(qq, offset));
-    }
+// The block's queries as u8 rows (q + 128; 128 past hd) at the block's scale, and deq = sq·sk.
+void quantize_block(const KernelSet& ks, const float* q, int64_t ldq, int64_t m, int64_t hd, const FusedS8Layout& l) {
+  const float sq = query_block_scale_s8(ks, q, ldq, m, hd, l.qs);
+  pack_rows_s8(q, m, hd, l.hd4, ldq, 1.0f / sq, l.qu);
   const __m512 vsq = _mm512_set1_ps(sq);
   for (int64_t j = 0; j < l.nk16; j += 16) _mm512_store_ps(l.deq + j, _mm512_mul_ps(vsq, _mm512_load_ps(l.sk + j)));
 }
@@ -291,7 +281,7 @@ void query_tile(const Tile& t, const uint8_t* qu, int mr, float* out, int64_t ld
 
 }  // namespace
 
-void attention_s8(const KernelSet&, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
+void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                   int64_t ldo) {
   if (nk == 0 || hd == 0) {
@@ -307,7 +297,7 @@ void attention_s8(const KernelSet&, const float* q, int64_t ldq, const float* k,
   const Tile t{&l, nk, hd, scale, row_max};
   for (int64_t b0 = 0; b0 < nq; b0 += kBlock) {
     const int64_t m = nq - b0 < kBlock ? nq - b0 : kBlock;
-    quantize_block(q + b0 * ldq, ldq, m, hd, l);
+    quantize_block(ks, q + b0 * ldq, ldq, m, hd, l);
     for (int64_t r0 = 0; r0 < m; r0 += kMR) {
       const int mr = static_cast<int>(m - r0 < kMR ? m - r0 : kMR);
       query_tile(t, l.qu + r0 * l.hd4, mr, out + (b0 + r0) * ldo, ldo);

@@ -66,6 +66,29 @@ inline __m128i quant16v(__m512 v) {
   return _mm512_cvtepi32_epi8(_mm512_cvtps_epi32(v));
 }
 
+// quant16v of the lanes m of x, times inv (0 in the others).
+inline __m128i quant16(const float* x, __m512 inv, __mmask16 m) {
+  return quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(m, x), inv));
+}
+
+// Rows of x as the u8 operand of vpdpbusd, [mb][K4] (q + 128, q = quantize_s8(x·inv_scale)); the
+// K4 − K padding bytes are 128 (q = 0). The int8 Linear and the fused int8 attention share it.
+inline void pack_rows_s8(const float* x, int64_t mb, int64_t K, int64_t K4, int64_t ldx, float inv_scale,
+                         uint8_t* pk) {
+  const __m512 inv = _mm512_set1_ps(inv_scale);
+  const __m128i bias128 = _mm_set1_epi8(static_cast<char>(0x80));
+  for (int64_t m = 0; m < mb; ++m) {
+    const float* xr = x + m * ldx;
+    uint8_t* dst = pk + m * K4;
+    int64_t k = 0;
+    for (; k + 16 <= K; k += 16)  // whole vectors: no masks
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(dst + k),
+                       _mm_xor_si128(quant16v(_mm512_mul_ps(_mm512_loadu_ps(xr + k), inv)), bias128));
+    for (; k < K4; k += 16)  // the tail; k < K4 implies k < K: every store has a real value
+      _mm_mask_storeu_epi8(dst + k, mask16(K4 - k), _mm_xor_si128(quant16(xr + k, inv, mask16(K - k)), bias128));
+  }
+}
+
 // w·s rounded as its own operation: the barrier keeps GCC from contracting it into an FMA
 // with the add that follows (the references are built without FMA). The heads' depthwise
 // conv and resize, the LayerScale residual and RoPE use it to stay bit-exact.
