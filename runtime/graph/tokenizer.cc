@@ -33,10 +33,10 @@ class LinearCounter final : public WeightBinder {
 }  // namespace
 
 void Tokenizer::linear(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy, Act act,
-                       int worker) const {
+                       int worker, const int8_t* packed) const {
   if (M <= 0) return;
   if (opts_.observer) opts_.observer(opts_.observer_ctx, l.name, x, M, l.in, ldx);
-  run_linear(*ks_, l, x, M, ldx, y, ldy, act, pack_ + static_cast<size_t>(worker) * pack_stride_);
+  run_linear(*ks_, l, x, M, ldx, y, ldy, act, pack_ + static_cast<size_t>(worker) * pack_stride_, packed);
 }
 
 void Tokenizer::linear_rows(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,

@@ -156,9 +156,10 @@ class Tokenizer {
   uint32_t cameras_seeing(int64_t cell) const;
 
   // y[M, out] = act(x[M, in] · Wᵀ + b) in the layer's stored precision, on the calling
-  // worker (its slice of the pack scratch). linear_rows splits M over the pool.
+  // worker (its slice of the pack scratch); `packed`: l's int8 weights from an S8Prepack
+  // (runtime/graph/linear.h), or null. linear_rows splits M over the pool.
   void linear(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy, ref::Act act,
-              int worker) const;
+              int worker, const int8_t* packed = nullptr) const;
   void linear_rows(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,
                    ref::Act act) const;
   // Runs fn(task, worker) for task in [0, n) on the pool (or inline).

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "runtime/graph/heads.h"
+#include "runtime/graph/linear.h"
 #include "runtime/graph/tokenizer.h"
 #include "runtime/graph/tokenizer_ops.h"
 #include "runtime/kernels/ref/conv2d.h"
@@ -77,6 +78,8 @@ void Tokenizer::vit_rope(float* qkv, int64_t r, int64_t m) const {
 //   y = x + γ1 ⊙ proj(attn(LN1 x));  y = y + γ2 ⊙ fc2(GELU(fc1(LN2 y)))
 // with RoPE on q, k of the patch tokens and the LayerScales γ for DINOv3 (neither for the
 // learned-position encoder). Tasks: row chunks for the Linears, (camera, head) for attention.
+// int8 weights are packed once per frame (S8Prepack): qkv's before its rows, proj's, fc1's
+// and fc2's after the attention, each into scratch that is dead at the time (VitBlockScratch).
 void Tokenizer::exec_vit_block(const Node& n) {
   const ModelConfig& c = cfg_;
   const VitBlockW& bw = w_.blocks[n.index];
@@ -89,16 +92,23 @@ void Tokenizer::exec_vit_block(const Node& n) {
   float* y = f(n.out);
   float* qkv = s.s.shared_part(f(n.scratch), s.qkv);     // [T][3d]
   float* ao = s.s.shared_part(f(n.scratch), s.attn_out);  // [T][d]
+  S8Prepack qkv_pack(*ks_), mlp_pack(*ks_);
+  const int8_t* pq = qkv_pack.add(bw.qkv, s.s.shared_part(f(n.scratch), s.packed[0]));
+  const int8_t* pp = mlp_pack.add(bw.proj, s.s.shared_part(f(n.scratch), s.packed[1]));
+  const int8_t* p1 = mlp_pack.add(bw.fc1, s.s.shared_part(f(n.scratch), s.packed[2]));
+  const int8_t* p2 = mlp_pack.add(bw.fc2, s.s.shared_part(f(n.scratch), s.packed[3]));
+  if (qkv_pack.tasks()) parallel(qkv_pack.tasks(), [&](int t, int) { qkv_pack.run(t); });
   const int row_tasks = static_cast<int>(chunks(T, kRows));
   parallel(row_tasks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = min64(T - r, kRows);
     float* ln = s.s.worker_part(f(n.scratch), wk, s.ln);
     ks_->layernorm_f32(x + r * d, m, d, bw.norm1.g, bw.norm1.b, eps, ln);
-    linear(bw.qkv, ln, m, d, qkv + r * 3 * d, 3 * d, Act::kNone, wk);
+    linear(bw.qkv, ln, m, d, qkv + r * 3 * d, 3 * d, Act::kNone, wk, pq);
     if (dinov3) vit_rope(qkv, r, m);
   });
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
-  parallel(static_cast<int>(c.n_cams * heads), [&](int t, int wk) {
+  const int head_tasks = static_cast<int>(c.n_cams * heads);
+  parallel(head_tasks, [&](int t, int wk) {
     const int64_t cam = t / heads, h = t % heads;
     float* sc = s.s.worker_part(f(n.scratch), wk, s.attn);
     void* scratch = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(sc) + 63) / 64 * 64);
@@ -107,18 +117,19 @@ void Tokenizer::exec_vit_block(const Node& n) {
     attention(*ks_, base, 3 * d, base + d, 3 * d, base + 2 * d, 3 * d, tokens, tokens, hd, scale, scratch,
               ao + cam * tokens * d + h * hd, d);
   });
+  if (mlp_pack.tasks()) parallel(mlp_pack.tasks(), [&](int t, int) { mlp_pack.run(t); });
   parallel(row_tasks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = min64(T - r, kRows);
     float* ln = s.s.worker_part(f(n.scratch), wk, s.ln);       // [kRows][d]
     float* hid = s.s.worker_part(f(n.scratch), wk, s.hidden);  // [kRows][mlp]
     float* tmp = s.s.worker_part(f(n.scratch), wk, s.tmp);     // [kRows][d]
     float* yr = y + r * d;
-    linear(bw.proj, ao + r * d, m, d, tmp, d, Act::kNone, wk);
+    linear(bw.proj, ao + r * d, m, d, tmp, d, Act::kNone, wk, pp);
     residual(x + r * d, tmp, bw.ls1, m, yr);
     ks_->layernorm_f32(yr, m, d, bw.norm2.g, bw.norm2.b, eps, ln);
-    linear(bw.fc1, ln, m, d, hid, mlp, Act::kNone, wk);
+    linear(bw.fc1, ln, m, d, hid, mlp, Act::kNone, wk, p1);
     ks_->gelu_f32(hid, m * mlp);
-    linear(bw.fc2, hid, m, mlp, tmp, d, Act::kNone, wk);
+    linear(bw.fc2, hid, m, mlp, tmp, d, Act::kNone, wk, p2);
     residual(yr, tmp, bw.ls2, m, yr);
   });
 }

@@ -58,6 +58,11 @@ PatchEmbedScratch patch_embed_scratch(const ModelConfig& c, int64_t workers);
 struct VitBlockScratch {
   ScratchShape s;
   int64_t qkv, attn_out;       // shared: [T][3d], [T][d]
+  // shared: the int8 qkv, proj, fc1 and fc2 weights packed ahead (S8Prepack), over parts
+  // that are dead meanwhile: qkv's in attn_out (written only by the attention after the qkv
+  // rows), the other three in qkv (dead once the attention is done); a part of their own
+  // only where they do not fit.
+  int64_t packed[4];
   int64_t ln, hidden, tmp;     // worker: [kRows][d], [kRows][mlp], [kRows][d]
   int64_t attn;                // worker: one attention head's scratch (aligned up to 64 B by the op)
 };

@@ -3,6 +3,7 @@
 // parts at these offsets.
 #include "runtime/graph/tokenizer_ops.h"
 
+#include "runtime/graph/linear.h"
 #include "runtime/kernels/dispatch.h"
 
 namespace dtrt {
@@ -42,6 +43,17 @@ VitBlockScratch vit_block_scratch(const ModelConfig& c, int64_t workers) {
   Carver shared, slice;
   r.qkv = shared.take(T * 3 * d);
   r.attn_out = shared.take(T * d);
+  auto packed_floats = [](int64_t in, int64_t out) {
+    return static_cast<int64_t>(S8Prepack::bytes(in, out) / sizeof(float));
+  };
+  const int64_t qkv_floats = packed_floats(d, 3 * d);
+  r.packed[0] = qkv_floats <= T * d ? r.attn_out : shared.take(qkv_floats);
+  Carver mlp;
+  r.packed[1] = mlp.take(packed_floats(d, d));
+  r.packed[2] = mlp.take(packed_floats(d, c.vit_mlp));
+  r.packed[3] = mlp.take(packed_floats(c.vit_mlp, d));
+  const int64_t mlp_at = mlp.used() <= T * 3 * d ? r.qkv : shared.take(mlp.used());
+  for (int i = 1; i < 4; ++i) r.packed[i] += mlp_at;
   r.ln = slice.take(kRows * d);
   r.hidden = slice.take(kRows * c.vit_mlp);
   r.tmp = slice.take(kRows * d);

@@ -190,6 +190,11 @@ S8AttnScratch s8_attn_layout(void* base, int64_t nk, int64_t hd) {
 }
 }  // namespace
 
+void pack_weights_s8_rows(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed) {
+  if (n1 > N) n1 = N;
+  if (n1 > n0) std::memcpy(packed + n0 * K, w + n0 * K, static_cast<size_t>((n1 - n0) * K));
+}
+
 // The larger of the composite's and the fused kernel's.
 size_t attention_s8_scratch_bytes(int64_t nk, int64_t hd) {
   const size_t composite = s8_attn_layout(nullptr, nk, hd).bytes;

@@ -47,9 +47,22 @@ inline size_t linear_pack_bytes(int64_t K) {
   return static_cast<size_t>(kLinearChunkM + 16) * static_cast<size_t>((K + 3) / 4 * 4) * sizeof(float) + 64;
 }
 
+// int8 weights packed ahead (KernelSet::pack_weights_s8): a pack call's column range starts
+// on a multiple of this, and W[N][K] packed takes at most packed_weights_s8_bytes(K, N) in
+// every set's layout (the planner sizes scratch without knowing the set).
+constexpr int64_t kS8PackColumns = 48;
+inline size_t packed_weights_s8_bytes(int64_t K, int64_t N) {
+  return static_cast<size_t>((N + 15) / 16 * 16) * static_cast<size_t>((K + 3) / 4 * 4);
+}
+
 struct KernelSet {
   const char* name;  // "scalar", "x86-avx2", … (select_kernels also takes the part after '-')
   uint32_t needs;    // CpuFeature bits the CPU must have (runtime/kernels/cpu_features.h)
+  // True when the set's int8 Linear reads its weights in a layout of its own: a caller that
+  // runs one weight on many row chunks then packs it once (pack_weights_s8) and calls
+  // linear_s8_packed, instead of linear_s8 repacking it on every call. False: the layout is
+  // the file's rows, pack_weights_s8 copies them and linear_s8_packed is linear_s8.
+  bool packs_s8_weights;
   // --- From here on every field is a function pointer, and every set fills every one. ---
   // y[M,N] = act(x[M,K] · W[N,K]ᵀ + bias) with W row stride ldw (fp32 only; = K elsewhere).
   // pack: 64-byte aligned scratch of linear_pack_bytes(K).
@@ -61,6 +74,13 @@ struct KernelSet {
   void (*linear_s8)(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w,
                     const float* deq, const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy,
                     Act act, int8_t* yq, float out_inv_scale, void* pack);
+  // Output channels [n0, n1) of W[N][K] (n0 a multiple of kS8PackColumns; n1 the same or N)
+  // into the set's layout at `packed`, 64-byte aligned, of packed_weights_s8_bytes(K, N):
+  // ranges may be packed by different threads. linear_s8_packed is linear_s8 on the result.
+  void (*pack_weights_s8)(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed);
+  void (*linear_s8_packed)(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* packed,
+                           const float* deq, const int32_t* wsum, const float* bias, int64_t N, float* y,
+                           int64_t ldy, Act act, int8_t* yq, float out_inv_scale, void* pack);
   // c[M,N] = a[M,K] · b[K,N] (attention's P·V).
   void (*gemm_nn_f32)(const float* a, int64_t M, int64_t K, int64_t lda, const float* b, int64_t ldb, int64_t N,
                       float* c, int64_t ldc);
@@ -146,6 +166,9 @@ void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, co
 
 // The per-ISA tables, each defined in its table file above; the ones a target does not
 // build return null (runtime/kernels/dispatch.cc).
+// pack_weights_s8 of the sets whose int8 weights stay in the file's layout: copies the rows.
+void pack_weights_s8_rows(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed);
+
 const KernelSet* scalar_kernels();
 const KernelSet* avx2_kernels();
 const KernelSet* avx512_kernels();

@@ -180,6 +180,59 @@ TEST(GemmSimd, LinearS8BitExactAcrossTilesAndBlocks) {
       }
 }
 
+// Weights packed ahead (KernelSet::pack_weights_s8, run once per frame by a ViT block) and
+// linear_s8_packed: bit-exact with the reference on every set, the scalar one included (its
+// layout is the file's rows). The weight is packed in column ranges on kS8PackColumns
+// boundaries, in reverse order (as threads may), into a buffer of exactly
+// packed_weights_s8_bytes(K, N) whose guard after it must stay untouched; the call's pack
+// scratch starts out as garbage.
+TEST(GemmSimd, LinearS8PackedWeightsBitExact) {
+  SplitMix64 r{17};
+  std::vector<const kern::KernelSet*> sets = fast_sets();
+  sets.push_back(kern::scalar_kernels());
+  const Shape shapes[] = {{1, 1, 1},     {9, 65, 49},   {23, 4, 96},   {7, 130, 97},  {1, 1030, 17},
+                          {64, 384, 192}, {257, 12, 50}, {300, 68, 144}, {65, 384, 1152}, {3, 5, 0}};
+  for (const kern::KernelSet* ks : sets)
+    for (const Shape& s : shapes)
+      for (int mode = 0; mode < 3; ++mode) {  // 0: fp32 out, no bias, 1: fp32 + ReLU, 2: int8 out + ReLU
+        const int64_t ldx = s.K + 1, ldy = s.N + 2;
+        auto x = rnd(&r, s.M * ldx, -3.0f, 3.0f), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
+        std::vector<int8_t> w(wf.size());
+        std::vector<float> ws(s.N), deq(s.N);
+        ref::quantize_weight_s8(wf.data(), s.N, s.K, w.data(), ws.data());
+        const float in_scale = 2.0f / 127.0f;
+        for (int64_t n = 0; n < s.N; ++n) deq[n] = in_scale * ws[n];
+        std::vector<int32_t> wsum(s.N);
+        ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
+
+        const size_t bytes = kern::packed_weights_s8_bytes(s.K, s.N);
+        AlignedBuffer packed(bytes + 64);
+        std::memset(packed.p, 0x5a, bytes + 64);
+        const int64_t step = 2 * kern::kS8PackColumns;
+        for (int64_t n0 = (s.N > 0 ? (s.N - 1) / step * step : 0); n0 >= 0; n0 -= step)
+          ks->pack_weights_s8(w.data(), s.K, s.N, n0, n0 + step < s.N ? n0 + step : s.N,
+                              static_cast<int8_t*>(packed.p));
+        for (size_t i = 0; i < 64; ++i)
+          ASSERT_EQ(static_cast<uint8_t*>(packed.p)[bytes + i], 0x5a) << ks->name << " packed past its bytes";
+
+        std::vector<float> y0(s.M * ldy, 5.0f), y1(s.M * ldy, 5.0f);
+        std::vector<int8_t> q0(s.M * ldy, 9), q1(s.M * ldy, 9);
+        AlignedBuffer pack(kern::linear_pack_bytes(s.K));
+        std::memset(pack.p, 0xa5, kern::linear_pack_bytes(s.K));
+        const ref::Act act = mode ? ref::Act::kRelu : ref::Act::kNone;
+        const float* bias = mode ? b.data() : nullptr;
+        int8_t* yq0 = mode == 2 ? q0.data() : nullptr;
+        int8_t* yq1 = mode == 2 ? q1.data() : nullptr;
+        ref::linear_s8(x.data(), s.M, s.K, ldx, in_scale, w.data(), deq.data(), bias, s.N, y0.data(), ldy, act, yq0,
+                       30.0f);
+        ks->linear_s8_packed(x.data(), s.M, s.K, ldx, in_scale, static_cast<const int8_t*>(packed.p), deq.data(),
+                             wsum.data(), bias, s.N, y1.data(), ldy, act, yq1, 30.0f, pack.p);
+        ASSERT_EQ(0, std::memcmp(y0.data(), y1.data(), y0.size() * 4))
+            << ks->name << " M" << s.M << " K" << s.K << " N" << s.N << " mode " << mode;
+        ASSERT_EQ(q0, q1) << ks->name << " M" << s.M << " K" << s.K << " N" << s.N;
+      }
+}
+
 TEST(GemmSimd, GemmNnMatchesReference) {
   SplitMix64 r{4};
   FAST_SETS_OR_SKIP(sets);

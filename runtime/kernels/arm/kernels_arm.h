@@ -64,9 +64,12 @@ constexpr KernelSet arm_set(const char* name, uint32_t needs, decltype(KernelSet
   return KernelSet{
       .name = name,
       .needs = needs,
+      .packs_s8_weights = false,
       .linear_f32 = neon::linear_f32,
       .linear_bf16 = linear_bf16,
       .linear_s8 = linear_s8,
+      .pack_weights_s8 = pack_weights_s8_rows,
+      .linear_s8_packed = linear_s8,
       .gemm_nn_f32 = neon::gemm_nn_f32,
       .softmax_f32 = neon::softmax_f32,
       .gelu_f32 = neon::gelu_f32,

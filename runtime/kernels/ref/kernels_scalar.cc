@@ -31,9 +31,12 @@ void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale
 const KernelSet kScalar = {
     .name = "scalar",
     .needs = 0,
+    .packs_s8_weights = false,
     .linear_f32 = linear_f32,
     .linear_bf16 = linear_bf16,
     .linear_s8 = linear_s8,
+    .pack_weights_s8 = pack_weights_s8_rows,
+    .linear_s8_packed = linear_s8,
     .gemm_nn_f32 = ref::gemm_nn_f32,
     .softmax_f32 = ref::softmax_rows_f32,
     .gelu_f32 = ref::gelu_f32,

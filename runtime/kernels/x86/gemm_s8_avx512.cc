@@ -275,28 +275,38 @@ void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8
   }
 }
 
+namespace {
+
 // Blocks of kMB input rows, each quantised once, while the first column of tiles runs
 // (tile by tile, the next tile's rows prefetched); columns of kNT output channels, each
-// repacked once per block (prefetched during the previous column). Within a column the
-// rows run fastest, so its weights (kNT·K4 bytes) stay in L1 while the block streams past.
-void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w, const float* deq,
-               const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy, Act act, int8_t* yq,
-               float out_inv_scale, void* pack) {
+// repacked once per block (prefetched during the previous column) unless `packed` holds
+// them already (pack_weights_s8). Within a column the rows run fastest, so its weights
+// (kNT·K4 bytes) stay in L1 while the block streams past.
+void linear_s8_blocks(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w,
+                      const int8_t* packed, const Out& o, int64_t N, void* pack) {
   const int64_t K4 = (K + 3) / 4 * 4, G = K4 / 4;
   uint8_t* rows = static_cast<uint8_t*>(pack);                 // [kMB][K4]
-  int8_t* col = reinterpret_cast<int8_t*>(rows + kMB * K4);    // [G][nv][16][4], 64-byte aligned
+  int8_t* col_buf = reinterpret_cast<int8_t*>(rows + kMB * K4);  // [G][nv][16][4], 64-byte aligned
   const float inv = 1.0f / in_scale;
-  const Out o{deq, wsum, bias, y, yq, ldy, out_inv_scale, act};
   for (int64_t mb0 = 0; mb0 < M; mb0 += kMB) {
     const int64_t mb = M - mb0 < kMB ? M - mb0 : kMB;
     const int64_t tiles = (mb + kMR - 1) / kMR;
     for (int64_t n0 = 0; n0 < N; n0 += kNT) {
       const int64_t nc = N - n0 < kNT ? N - n0 : kNT;
       const int nv = static_cast<int>((nc + 15) / 16);
-      pack_tile_weights(w + n0 * K, K, G, nc, nv, col);
-      const int64_t next_bytes = (N - n0 - nc < kNT ? N - n0 - nc : kNT) * K;  // the next column's weights
+      const int64_t next_nc = N - n0 - nc < kNT ? N - n0 - nc : kNT;
+      const int8_t* col = packed ? packed + n0 * K4 : col_buf;
+      const char* next;  // the next column's weights, in the layout this call reads
+      int64_t next_bytes;
+      if (packed) {
+        next = reinterpret_cast<const char*>(packed + (n0 + nc) * K4);
+        next_bytes = (next_nc + 15) / 16 * 16 * K4;
+      } else {
+        pack_tile_weights(w + n0 * K, K, G, nc, nv, col_buf);
+        next = reinterpret_cast<const char*>(w + (n0 + nc) * K);
+        next_bytes = next_nc * K;
+      }
       const int64_t share = (next_bytes + tiles - 1) / tiles;
-      const char* next = reinterpret_cast<const char*>(w + (n0 + nc) * K);
       for (int64_t m0 = 0, t = 0; m0 < mb; m0 += kMR, ++t) {
         const int mr = mb - m0 < kMR ? static_cast<int>(mb - m0) : kMR;
         const bool first = n0 == 0;
@@ -310,6 +320,34 @@ void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale
       }
     }
   }
+}
+
+}  // namespace
+
+void linear_s8(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* w, const float* deq,
+               const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy, Act act, int8_t* yq,
+               float out_inv_scale, void* pack) {
+  const Out o{deq, wsum, bias, y, yq, ldy, out_inv_scale, act};
+  linear_s8_blocks(x, M, K, ldx, in_scale, w, nullptr, o, N, pack);
+}
+
+// The layout linear_s8 packs each column into, for the whole weight: column c (kNT output
+// channels from n = c·kNT) at packed + n·K4, as [G][nv][16][4] (the tail column's channels
+// padded to nv·16 with zeros), so it fits packed_weights_s8_bytes(K, N).
+void pack_weights_s8(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed) {
+  static_assert(kNT == kS8PackColumns, "pack ranges start on a column of the tile");
+  const int64_t K4 = (K + 3) / 4 * 4, G = K4 / 4;
+  for (int64_t n = n0; n < n1 && n < N; n += kNT) {
+    const int64_t nc = N - n < kNT ? N - n : kNT;
+    pack_tile_weights(w + n * K, K, G, nc, static_cast<int>((nc + 15) / 16), packed + n * K4);
+  }
+}
+
+void linear_s8_packed(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* packed,
+                      const float* deq, const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy,
+                      Act act, int8_t* yq, float out_inv_scale, void* pack) {
+  const Out o{deq, wsum, bias, y, yq, ldy, out_inv_scale, act};
+  linear_s8_blocks(x, M, K, ldx, in_scale, nullptr, packed, o, N, pack);
 }
 
 }  // namespace avx512

@@ -14,9 +14,12 @@ namespace {
 const KernelSet kAvx2 = {
     .name = "x86-avx2",
     .needs = kCpuAvx2,
+    .packs_s8_weights = false,
     .linear_f32 = avx2::linear_f32,
     .linear_bf16 = avx2::linear_bf16,
     .linear_s8 = avx2::linear_s8,
+    .pack_weights_s8 = pack_weights_s8_rows,
+    .linear_s8_packed = avx2::linear_s8,
     .gemm_nn_f32 = avx2::gemm_nn_f32,
     .softmax_f32 = ref::softmax_rows_f32,
     .gelu_f32 = ref::gelu_f32,

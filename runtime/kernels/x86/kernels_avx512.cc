@@ -11,9 +11,12 @@ namespace {
 const KernelSet kAvx512 = {
     .name = "x86-avx512",
     .needs = kCpuAvx2 | kCpuAvx512 | kCpuAvx512Vnni | kCpuAvx512Bf16,
+    .packs_s8_weights = true,
     .linear_f32 = avx512::linear_f32,
     .linear_bf16 = avx512::linear_bf16,
     .linear_s8 = avx512::linear_s8,
+    .pack_weights_s8 = avx512::pack_weights_s8,
+    .linear_s8_packed = avx512::linear_s8_packed,
     .gemm_nn_f32 = avx512::gemm_nn_f32,
     .softmax_f32 = avx512::softmax_f32,
     .gelu_f32 = avx512::gelu_f32,

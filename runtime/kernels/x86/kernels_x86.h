@@ -33,6 +33,11 @@ namespace avx512 {
 DTRT_X86_KERNELS
 void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
 void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
+// The int8 Linear over weights packed ahead into its VNNI column layout (gemm_s8_avx512.cc).
+void pack_weights_s8(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed);
+void linear_s8_packed(const float* x, int64_t M, int64_t K, int64_t ldx, float in_scale, const int8_t* packed,
+                      const float* deq, const int32_t* wsum, const float* bias, int64_t N, float* y, int64_t ldy,
+                      Act act, int8_t* yq, float out_inv_scale, void* pack);
 void layerscale_add_f32(const float* x, const float* t, const float* gamma, int64_t rows, int64_t C, float* y);
 void rope_rotate_half_f32(float* x, int64_t rows, int64_t ldx, int64_t heads, int64_t hd, const float* cos_t,
                           const float* sin_t, int64_t ldcs);
