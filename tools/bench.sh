@@ -88,7 +88,7 @@ for name in peers[0].get("paths", {}):  # the four PyTorch paths, the median ove
     print(f"    {name:19s} tokenize {med('forward_s'):7.3f} s  ViT {med('vit_s'):7.3f} s  "
           f"(error vs eager fp32: {med('forward_rel_err'):.1e} / {med('vit_rel_err'):.1e})")
 print(f"  {'model':5s} {'frame s (min-max)':>22s} {'GOP/s':>7s} {'roofline':>8s} {'vs PyTorch':>10s} "
-      f"{'MSDA ms':>8s} {'vs PyTorch':>10s} {'int8 GEMM 1t':>13s} {'of peak':>7s} {'suspect':>7s}")
+      f"{'MSDA ms':>8s} {'vs PyTorch':>10s} {'int8 GEMM 1t':>13s} {'of peak':>7s} {'packed once':>11s} {'suspect':>7s}")
 for i, prec in enumerate(["fp32", "bf16", "int8"]):
     b = json.load(open(f"{out}/bench_{prec}.json"))
     fwd = min(peers[i]["forward_s"], peers[i + 1]["forward_s"])
@@ -97,7 +97,8 @@ for i, prec in enumerate(["fp32", "bf16", "int8"]):
     spread = f"{b['frame_s']:.3f} ({f.get('min_s', 0):.3f}-{f.get('max_s', 0):.3f})"
     print(f"  {prec:5s} {spread:>22s} {b['frame_gops']:7.0f} {100 * f.get('roofline', 0):7.1f}% "
           f"{fwd / b['frame_s']:9.2f}x {b['msda_ca_pass_s'] * 1e3:8.1f} {ca / b['msda_ca_pass_s']:9.1f}x "
-          f"{g['gops_1t']:9.0f} GOP/s {100 * g['frac_of_vnni_peak_1t']:6.1f}% {b.get('probe_suspect', 0):7d}")
+          f"{g['gops_1t']:9.0f} GOP/s {100 * g['frac_of_vnni_peak_1t']:6.1f}% "
+          f"{100 * g.get('packed', {}).get('frac_of_vnni_peak_1t', 0):10.1f}% {b.get('probe_suspect', 0):7d}")
 for prec in ["fp32", "bf16", "int8"]:
     p = json.load(open(f"{out}/bench_{prec}.json"))["peak"]
     ins = ", ".join(f"{i['instruction']} {i['ipc_1t']:.2f}/{i['ipc']:.2f} IPC {i['gops_1t']:.0f}/{i['gops']:.0f} GOP/s"

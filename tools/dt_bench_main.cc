@@ -245,7 +245,7 @@ int main(int argc, char** argv) {
                       "against the measured instruction peak.");
   std::string model_path, rig_path = default_rig_path(), json_path, peer_path, kernels = "auto", bf16_tile = "auto";
   std::string mode_name = "tokenize";
-  int threads = 2, frames = 3, warmup = 1, gemm_rows = static_cast<int>(2 * kern::kLinearChunkM);
+  int threads = 2, frames = 3, warmup = 1, gemm_rows = static_cast<int>(kern::kLinearChunkM);
   double seconds = 0;
   cli.model(&model_path).required();
   cli.rig(&rig_path);
@@ -258,7 +258,7 @@ int main(int argc, char** argv) {
       cli.number("--seconds", &seconds, 0.001, 86400.0, "time frames until S seconds have passed (at least one)");
   o_seconds.excludes(o_frames);
   cli.number("--gemm-rows", &gemm_rows, 1, 1 << 20,
-             "rows per linear_s8 call in the int8 GEMM benchmark (default 128; the ViT block calls it with 64)");
+             "rows per call in the int8 GEMM benchmark (default 64, the ViT block's row chunk)");
   cli.kernels(&kernels);
   cli.choice("--bf16-tile", &bf16_tile, {"auto", "vdpbf16ps", "widen"},
              "x86-avx512's bf16 Linear tile (auto: chosen by a measured rate; to A/B the two)");
@@ -435,42 +435,63 @@ int main(int argc, char** argv) {
   for (int8_t& v : w) v = static_cast<int8_t>(static_cast<int>(rng.next() % 255) - 127);
   std::vector<int32_t> wsum(N);
   ref::weight_row_sums_s8(w.data(), N, K, wsum.data());
-  const int64_t step = gemm_rows;  // rows per call: each call repacks the weights (docs/performance.md)
+  const int64_t step = gemm_rows;  // rows per call (docs/performance.md)
   std::vector<Aligned> packs;
   for (int t = 0; t < threads; ++t) packs.emplace_back(kern::linear_pack_bytes(K));
+  // Two ways to run it: linear_s8 repacking the weights on every call, and as the ViT block
+  // runs it, the weights packed once (pack_weights_s8, timed with the calls) for
+  // linear_s8_packed; a set that reads the file's layout runs linear_s8 both times.
+  Aligned packed_w(kern::packed_weights_s8_bytes(K, N));
+  const int64_t pack_cols = 4 * kern::kS8PackColumns;
   // On a loaded machine the wall time also counts the time the thread waited for a core;
   // the probe's best-of-repeats peak does not. The 1-thread GEMM's thread CPU time is
   // printed next to it (the kernel's own rate).
   double g1_cpu = 0;
-  auto gemm = [&](int nthreads) {
+  auto gemm = [&](int nthreads, bool prepacked) {
     struct Ctx {
       const kern::KernelSet* k;
       float *x, *y, *bias, *deq;
-      int8_t* w;
+      int8_t *w, *packed;
       int32_t* wsum;
-      int64_t M, K, N, step;
+      int64_t M, K, N, step, pack_cols;
       std::vector<Aligned>* packs;
-    } c{&ks, x.data(), y.data(), bias.data(), deq.data(), w.data(), wsum.data(), M, K, N, step, &packs};
+    } c{&ks,        x.data(), y.data(), bias.data(), deq.data(), w.data(),
+        prepacked && ks.packs_s8_weights ? reinterpret_cast<int8_t*>(packed_w.p) : nullptr,
+        wsum.data(), M,        K,        N,           step,       pack_cols, &packs};
+    auto pack = [](void* arg, int t, int) {
+      Ctx* g = static_cast<Ctx*>(arg);
+      g->k->pack_weights_s8(g->w, g->K, g->N, t * g->pack_cols, std::min(g->N, (t + 1) * g->pack_cols), g->packed);
+    };
     auto fn = [](void* arg, int t, int wk) {
       Ctx* g = static_cast<Ctx*>(arg);
       const int64_t r = t * g->step, m = std::min(g->step, g->M - r);
-      g->k->linear_s8(g->x + r * g->K, m, g->K, g->K, 0.02f, g->w, g->deq, g->wsum, g->bias, g->N, g->y + r * g->N,
-                      g->N, kern::Act::kNone, nullptr, 0, (*g->packs)[wk].p);
+      if (g->packed)
+        g->k->linear_s8_packed(g->x + r * g->K, m, g->K, g->K, 0.02f, g->packed, g->deq, g->wsum, g->bias, g->N,
+                               g->y + r * g->N, g->N, kern::Act::kNone, nullptr, 0, (*g->packs)[wk].p);
+      else
+        g->k->linear_s8(g->x + r * g->K, m, g->K, g->K, 0.02f, g->w, g->deq, g->wsum, g->bias, g->N, g->y + r * g->N,
+                        g->N, kern::Act::kNone, nullptr, 0, (*g->packs)[wk].p);
     };
     const int tasks = static_cast<int>((M + step - 1) / step);
+    const int pack_tasks = c.packed ? static_cast<int>((N + pack_cols - 1) / pack_cols) : 0;
+    auto run = [&](int n, void (*f)(void*, int, int)) {
+      if (nthreads == 1)
+        for (int t = 0; t < n; ++t) f(&c, t, 0);
+      else if (n > 0)
+        pool.run(n, f, &c);
+    };
     std::vector<double> ts, cpu;
     for (int rep = 0; rep < 6; ++rep) {
       const double t0 = now_seconds(), c0 = thread_cpu_seconds();
-      if (nthreads == 1)
-        for (int t = 0; t < tasks; ++t) fn(&c, t, 0);
-      else
-        pool.run(tasks, fn, &c);
+      run(pack_tasks, pack);
+      run(tasks, fn);
       if (rep) ts.push_back(now_seconds() - t0), cpu.push_back(thread_cpu_seconds() - c0);
     }
-    if (nthreads == 1) g1_cpu = 2.0 * M * K * N / median(cpu);
+    if (nthreads == 1 && !prepacked) g1_cpu = 2.0 * M * K * N / median(cpu);
     return 2.0 * M * K * N / median(ts);
   };
-  const double g1 = gemm(1), gT = threads > 1 ? gemm(threads) : g1;
+  const double g1 = gemm(1, false), gT = threads > 1 ? gemm(threads, false) : g1;
+  const double p1 = gemm(1, true), pT = threads > 1 ? gemm(threads, true) : p1;
   const double gemm_frac1 = roof.fraction("int8 GEMM, 1 thread", g1 / 1e9, "int8", false);
   const double gemm_fracT = roof.fraction("int8 GEMM, all threads", gT / 1e9, "int8", true);
   std::printf("\nint8 GEMM %lldx%lldx%lld (ViT fc1, quantise+pack+epilogue included, %lld rows per call): %.1f GOP/s "
@@ -480,6 +501,12 @@ int main(int argc, char** argv) {
               100 * gemm_frac1, gT / 1e9, threads, 100 * gemm_fracT);
   std::printf("  1 thread by its thread CPU time (not counting waits for a core): %.1f GOP/s (%.1f%% of the peak)\n",
               g1_cpu / 1e9, 100 * g1_cpu / 1e9 / roof.probe->ceiling_gops("int8", false));
+  const double packed_frac1 = roof.fraction("int8 GEMM packed once, 1 thread", p1 / 1e9, "int8", false);
+  const double packed_fracT = roof.fraction("int8 GEMM packed once, all threads", pT / 1e9, "int8", true);
+  std::printf("  as the ViT block runs it, the weights packed once (%s, the pack timed too): %.1f GOP/s on 1 thread "
+              "(%.1f%%), %.1f GOP/s on %d (%.1f%%)\n",
+              ks.packs_s8_weights ? "pack_weights_s8 + linear_s8_packed" : "this set reads the file's layout",
+              p1 / 1e9, 100 * packed_frac1, pT / 1e9, threads, 100 * packed_fracT);
 
   // --- Tiled deformable attention: one spatial cross-attention sampling pass --------------
   const int64_t Nc = cfg_bev_cells(cfg), C = cfg.c_bev, H = cfg.ca_heads, L = cfg.ca_levels, P = cfg.ca_points,
@@ -602,7 +629,9 @@ int main(int argc, char** argv) {
     j.field("rows_per_call", step);
     j.field("gops_1t", g1 / 1e9).field("gops_1t_thread_cpu", g1_cpu / 1e9).field("gops", gT / 1e9);
     j.field("frac_of_vnni_peak_1t", gemm_frac1);
-    j.field("frac_of_vnni_peak", gemm_fracT).end_object().field("msda_ca_pass_s", msda_s);
+    j.field("frac_of_vnni_peak", gemm_fracT).key("packed").begin_object();
+    j.field("gops_1t", p1 / 1e9).field("gops", pT / 1e9).field("frac_of_vnni_peak_1t", packed_frac1);
+    j.field("frac_of_vnni_peak", packed_fracT).end_object().end_object().field("msda_ca_pass_s", msda_s);
     if (peer.count("forward_s")) {
       j.key("pytorch").begin_object().field("forward_s", peer["forward_s"]).field("vit_s", peer["vit_s"]);
       j.field("msda_ca_s", peer["msda_ca_s"]).end_object().key("speedup").begin_object();

@@ -12,7 +12,8 @@ and the relations every run must keep:
   set (then the figures above the peak are reported, not failed: the probe under-read on a
   loaded machine), and a fraction above 1 always sets probe_suspect;
 - --seconds times at least one frame; --gemm-rows sets the GEMM benchmark's rows per call
-  (int8_gemm.rows_per_call, default 128);
+  (int8_gemm.rows_per_call, default 64, the ViT block's row chunk); int8_gemm.packed holds the
+  same GEMM with the weights packed once, as the ViT block runs it;
 - `mode` is "tokenize" by default; --mode full (on the first model, which must hold the
   decoder's tensors: tiny, one frame) adds per-stage rows for the decoder blocks and every
   head, each doing work (GOP/s > 0) with its spread, and `parts` (tokenize, decoder, heads)
@@ -63,6 +64,9 @@ def fractions(d):
     out += [(f"stage {k}", s["roofline"]) for k, s in d["stages"].items() if s["gops"] > 0]
     g = d["int8_gemm"]
     out += [("int8 GEMM 1 thread", g["frac_of_vnni_peak_1t"]), ("int8 GEMM", g["frac_of_vnni_peak"])]
+    p = g.get("packed", {})
+    out += [("int8 GEMM packed once, 1 thread", p.get("frac_of_vnni_peak_1t", 0)),
+            ("int8 GEMM packed once", p.get("frac_of_vnni_peak", 0))]
     return out
 
 
@@ -114,10 +118,13 @@ with tempfile.TemporaryDirectory() as work:
     check("--seconds 0.001 times at least one frame", rc == 0 and d is not None and d["frames"] >= 1,
           f"exit {rc}: {err.strip()[-300:]}")
     if d is not None:
-        check("the int8 GEMM's rows per call default to 128", d["int8_gemm"].get("rows_per_call") == 128,
+        check("the int8 GEMM's rows per call default to 64", d["int8_gemm"].get("rows_per_call") == 64,
               str(d["int8_gemm"]))
-    rc, d, err = bench(MODELS[0], f"{work}/g.json", "--frames", "1", "--warmup", "0", "--gemm-rows", "64")
-    check("--gemm-rows 64: the int8 GEMM runs 64 rows per call",
-          rc == 0 and d is not None and d["int8_gemm"].get("rows_per_call") == 64 and d["int8_gemm"]["gops_1t"] > 0,
+        packed = d["int8_gemm"].get("packed", {})
+        check("the int8 GEMM packed once is reported", all(packed.get(k, 0) > 0 for k in ("gops_1t", "gops")),
+              str(d["int8_gemm"]))
+    rc, d, err = bench(MODELS[0], f"{work}/g.json", "--frames", "1", "--warmup", "0", "--gemm-rows", "128")
+    check("--gemm-rows 128: the int8 GEMM runs 128 rows per call",
+          rc == 0 and d is not None and d["int8_gemm"].get("rows_per_call") == 128 and d["int8_gemm"]["gops_1t"] > 0,
           f"exit {rc}: {err.strip()[-300:]}")
 sys.exit(finish("dt-bench JSON"))
