@@ -405,7 +405,9 @@ Decoder::BlockWorkerScratch Decoder::block_worker_scratch(float* scratch, int wo
 // Pre-norm ViT block over the whole sequence; the attention is the tiled masked kernel.
 // Row chunks of kRows tokens and the heads are the tasks; a task writes only its own rows
 // (or its head's columns of the attention output), so the result does not depend on how
-// many workers there are.
+// many workers there are. int8 weights are packed once per frame (S8Prepack) into parts of
+// the scratch that are dead at the time: qkv's into the attention output before the qkv
+// rows, proj's, fc1's and fc2's into the qkv rows after the attention.
 void Decoder::exec_block(const Node& n) {
   const VitBlockW& bw = w_.blocks[n.index];
   const int64_t T = seq_, D = cfg_.dec_dim, heads = cfg_.dec_heads, hd = D / heads, mlp = 4 * D;
@@ -415,11 +417,21 @@ void Decoder::exec_block(const Node& n) {
   float* qkv = scratch;         // [T][3D]
   float* ao = qkv + T * 3 * D;  // [T][D]
   const int32_t n_chunks = chunks(T, kRows);
+  S8Prepack qkv_pack(*ks_), mlp_pack(*ks_);
+  const size_t ao_bytes = static_cast<size_t>(T * D) * sizeof(float), qkv_bytes = 3 * ao_bytes;
+  const int8_t* pq = qkv_pack.add(bw.qkv, ao, ao_bytes);
+  const size_t at_fc1 = S8Prepack::bytes(bw.proj.in, bw.proj.out);
+  const size_t at_fc2 = at_fc1 + S8Prepack::bytes(bw.fc1.in, bw.fc1.out);
+  int8_t* mlp_at = reinterpret_cast<int8_t*>(qkv);
+  const int8_t* pp = mlp_pack.add(bw.proj, mlp_at, qkv_bytes);
+  const int8_t* p1 = at_fc1 <= qkv_bytes ? mlp_pack.add(bw.fc1, mlp_at + at_fc1, qkv_bytes - at_fc1) : nullptr;
+  const int8_t* p2 = at_fc2 <= qkv_bytes ? mlp_pack.add(bw.fc2, mlp_at + at_fc2, qkv_bytes - at_fc2) : nullptr;
+  if (qkv_pack.tasks()) parallel(qkv_pack.tasks(), [&](int t, int) { qkv_pack.run(t); });
   parallel(n_chunks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;
     const BlockWorkerScratch w = block_worker_scratch(scratch, wk);
     ref::layernorm_f32(x + r * D, m, D, bw.norm1.g, bw.norm1.b, kLnEps, w.ln);
-    head_ctx(wk).linear(bw.qkv, w.ln, m, D, qkv + r * 3 * D, 3 * D);
+    head_ctx(wk).linear(bw.qkv, w.ln, m, D, qkv + r * 3 * D, 3 * D, kern::Act::kNone, pq);
   });
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
   const ref::MaskTiles tiles = tiles_.mask_tiles();
@@ -430,16 +442,17 @@ void Decoder::exec_block(const Node& n) {
     attention(*ks_, base, 3 * D, base + D, 3 * D, base + 2 * D, 3 * D, hd, scale, tiles, 0, tiles.n_qt,
               block_worker_scratch(scratch, wk).attn, ao + h * hd, D);
   });
+  if (mlp_pack.tasks()) parallel(mlp_pack.tasks(), [&](int t, int) { mlp_pack.run(t); });
   parallel(n_chunks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;
     const BlockWorkerScratch w = block_worker_scratch(scratch, wk);
     const HeadCtx ctx = head_ctx(wk);
-    ctx.linear(bw.proj, ao + r * D, m, D, y + r * D, D);
+    ctx.linear(bw.proj, ao + r * D, m, D, y + r * D, D, kern::Act::kNone, pp);
     ref::add_f32(y + r * D, x + r * D, y + r * D, m * D);
     ref::layernorm_f32(y + r * D, m, D, bw.norm2.g, bw.norm2.b, kLnEps, w.ln);
-    ctx.linear(bw.fc1, w.ln, m, D, w.hid, mlp);
+    ctx.linear(bw.fc1, w.ln, m, D, w.hid, mlp, kern::Act::kNone, p1);
     ks_->gelu_f32(w.hid, m * mlp);
-    ctx.linear(bw.fc2, w.hid, m, mlp, w.tmp, D);
+    ctx.linear(bw.fc2, w.hid, m, mlp, w.tmp, D, kern::Act::kNone, p2);
     ref::add_f32(y + r * D, w.tmp, y + r * D, m * D);
   });
 }

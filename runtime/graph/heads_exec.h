@@ -23,8 +23,9 @@ struct HeadCtx {
   void* pack = nullptr;  // kern::linear_pack_bytes(largest K), 64-byte aligned
   void (*observer)(void* ctx, const char* weight, const float* x, int64_t rows, int64_t cols, int64_t ld) = nullptr;
   void* observer_ctx = nullptr;
+  // packed: l's int8 weights from an S8Prepack (runtime/graph/linear.h), or null.
   void linear(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,
-              kern::Act act = kern::Act::kNone) const;
+              kern::Act act = kern::Act::kNone, const int8_t* packed = nullptr) const;
 };
 
 constexpr int64_t kHeadRows = 64;     // pixels per im2col / Linear chunk

@@ -20,10 +20,10 @@ using heads::MapRows;
 using heads::whole_map;
 
 void HeadCtx::linear(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,
-                     kern::Act act) const {
+                     kern::Act act, const int8_t* packed) const {
   if (M <= 0) return;
   if (observer) observer(observer_ctx, l.name, x, M, l.in, ldx);
-  run_linear(*ks, l, x, M, ldx, y, ldy, act, pack);
+  run_linear(*ks, l, x, M, ldx, y, ldy, act, pack, packed);
 }
 
 namespace {

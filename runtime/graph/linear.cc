@@ -23,8 +23,8 @@ void run_linear(const kern::KernelSet& ks, const LinearW& l, const float* x, int
 
 // Column ranges of kColumnsPerJob (a multiple of the set's pack granule); a weight too
 // large for the job table is not queued, and runs on the file's layout (still correct).
-const int8_t* S8Prepack::add(const LinearW& l, void* dst) {
-  if (!ks_.packs_s8_weights || l.dtype != DType::kI8 || l.out <= 0) return nullptr;
+const int8_t* S8Prepack::add(const LinearW& l, void* dst, size_t capacity) {
+  if (!ks_.packs_s8_weights || l.dtype != DType::kI8 || l.out <= 0 || capacity < bytes(l.in, l.out)) return nullptr;
   const int64_t jobs = (l.out + kColumnsPerJob - 1) / kColumnsPerJob;
   if (n_ + jobs > kMaxJobs) return nullptr;
   int8_t* at = reinterpret_cast<int8_t*>((reinterpret_cast<uintptr_t>(dst) + 63) / 64 * 64);

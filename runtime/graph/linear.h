@@ -28,9 +28,10 @@ class S8Prepack {
   static size_t bytes(int64_t K, int64_t N) { return kern::packed_weights_s8_bytes(K, N) + 64; }
 
   explicit S8Prepack(const kern::KernelSet& ks) : ks_(ks) {}
-  // Queues l's weights into `dst` (bytes(l.in, l.out) of scratch); returns what run_linear
-  // reads as `packed` once the tasks ran: the aligned start in dst, or null (nothing queued).
-  const int8_t* add(const LinearW& l, void* dst);
+  // Queues l's weights into `dst` (`capacity` bytes of scratch); returns what run_linear
+  // reads as `packed` once the tasks ran: the aligned start in dst, or null (nothing queued:
+  // not int8, a set without a layout of its own, or less than bytes(l.in, l.out) of room).
+  const int8_t* add(const LinearW& l, void* dst, size_t capacity);
   int tasks() const { return n_; }
   void run(int task) const;
 

@@ -48,6 +48,14 @@ void Tokenizer::linear_rows(const LinearW& l, const float* x, int64_t M, int64_t
   });
 }
 
+void Tokenizer::prepack(const Node& n, const tok::ScratchShape& s, const LinearW* const* ls, const int64_t* parts,
+                        int count, const int8_t** packed) const {
+  S8Prepack p(*ks_);
+  for (int i = 0; i < count; ++i)
+    packed[i] = p.add(*ls[i], s.shared_part(f(n.scratch), parts[i]), S8Prepack::bytes(ls[i]->in, ls[i]->out));
+  if (p.tasks()) parallel(p.tasks(), [&](int t, int) { p.run(t); });
+}
+
 const char* Tokenizer::kernel_name() const { return ks_ ? ks_->name : "none"; }
 
 // Persistent tensors, in one fixed order; offsets from the start of the persistent block.

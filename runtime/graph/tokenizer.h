@@ -162,6 +162,11 @@ class Tokenizer {
               int worker, const int8_t* packed = nullptr) const;
   void linear_rows(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,
                    ref::Act act) const;
+  // The int8 weights of ls[0, count) packed once over the pool (S8Prepack), each into the
+  // shared part parts[i] of node n's scratch, sized by the planner with S8Prepack::bytes;
+  // packed[i] is what linear() then reads (null: the file's weights).
+  void prepack(const Node& n, const tok::ScratchShape& s, const LinearW* const* ls, const int64_t* parts, int count,
+               const int8_t** packed) const;
   // Runs fn(task, worker) for task in [0, n) on the pool (or inline).
   template <class F>
   void parallel(int n, F&& fn) const;

@@ -189,11 +189,14 @@ void Tokenizer::exec_ffn(const Node& n) {
   const tok::FfnScratch s = tok::ffn_scratch(c, workers());
   const float* x = f(n.in[0]);
   float* out = f(n.out);
+  const LinearW* ls[2] = {&e.ffn1, &e.ffn2};
+  const int8_t* packed[2];
+  prepack(n, s.s, ls, s.packed, 2, packed);
   parallel(static_cast<int>(chunks(N, kRows)), [&](int t, int wk) {
     const int64_t r = t * kRows, m = min64(N - r, kRows);
     float* hid = s.s.worker_part(f(n.scratch), wk, s.hidden);  // [kRows][F]
-    linear(e.ffn1, x + r * C, m, C, hid, F, Act::kRelu, wk);
-    linear(e.ffn2, hid, m, F, out + r * C, C, Act::kNone, wk);
+    linear(e.ffn1, x + r * C, m, C, hid, F, Act::kRelu, wk, packed[0]);
+    linear(e.ffn2, hid, m, F, out + r * C, C, Act::kNone, wk, packed[1]);
     ks_->add_f32(out + r * C, x + r * C, out + r * C, m * C);
     ks_->layernorm_f32(out + r * C, m, C, e.norms[2].g, e.norms[2].b, tok::kLnEps, out + r * C);
   });

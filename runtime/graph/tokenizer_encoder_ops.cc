@@ -92,12 +92,10 @@ void Tokenizer::exec_vit_block(const Node& n) {
   float* y = f(n.out);
   float* qkv = s.s.shared_part(f(n.scratch), s.qkv);     // [T][3d]
   float* ao = s.s.shared_part(f(n.scratch), s.attn_out);  // [T][d]
-  S8Prepack qkv_pack(*ks_), mlp_pack(*ks_);
-  const int8_t* pq = qkv_pack.add(bw.qkv, s.s.shared_part(f(n.scratch), s.packed[0]));
-  const int8_t* pp = mlp_pack.add(bw.proj, s.s.shared_part(f(n.scratch), s.packed[1]));
-  const int8_t* p1 = mlp_pack.add(bw.fc1, s.s.shared_part(f(n.scratch), s.packed[2]));
-  const int8_t* p2 = mlp_pack.add(bw.fc2, s.s.shared_part(f(n.scratch), s.packed[3]));
-  if (qkv_pack.tasks()) parallel(qkv_pack.tasks(), [&](int t, int) { qkv_pack.run(t); });
+  const LinearW* ls[4] = {&bw.qkv, &bw.proj, &bw.fc1, &bw.fc2};
+  const int8_t* packed[4];  // qkv's now, the other three's after the attention
+  prepack(n, s.s, ls, s.packed, 1, packed);
+  const int8_t* pq = packed[0];
   const int row_tasks = static_cast<int>(chunks(T, kRows));
   parallel(row_tasks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = min64(T - r, kRows);
@@ -117,7 +115,8 @@ void Tokenizer::exec_vit_block(const Node& n) {
     attention(*ks_, base, 3 * d, base + d, 3 * d, base + 2 * d, 3 * d, tokens, tokens, hd, scale, scratch,
               ao + cam * tokens * d + h * hd, d);
   });
-  if (mlp_pack.tasks()) parallel(mlp_pack.tasks(), [&](int t, int) { mlp_pack.run(t); });
+  prepack(n, s.s, ls + 1, s.packed + 1, 3, packed + 1);
+  const int8_t *pp = packed[1], *p1 = packed[2], *p2 = packed[3];
   parallel(row_tasks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = min64(T - r, kRows);
     float* ln = s.s.worker_part(f(n.scratch), wk, s.ln);       // [kRows][d]
@@ -201,12 +200,15 @@ void Tokenizer::exec_conv(const Node& n) {
   const int stride = n.index == 6 ? 2 : 1;
   const int64_t per_cam = chunks(Ho * Wo, kRows);
   const tok::ConvScratch s = tok::conv3x3_scratch(c, workers());
+  const LinearW* ls[1] = {&l};
+  const int8_t* packed = nullptr;
+  prepack(n, s.s, ls, &s.packed, 1, &packed);
   parallel(static_cast<int>(c.n_cams * per_cam), [&](int t, int wk) {
     const int64_t cam = t / per_cam, p0 = (t % per_cam) * kRows, m = min64(Ho * Wo - p0, kRows);
     float* col = s.s.worker_part(f(n.scratch), wk, s.cols);  // [kRows][Ci·9], (ci, ky, kx) order
     // The decoder heads' im2col (the same rows; a vector one on x86-avx512, bit-identical).
     heads::im2col3x3(*ks_, heads::whole_map(f(in) + cam * H * W * Ci, H, W, Ci), stride, Wo, p0, m, false, col);
-    linear(l, col, m, 9 * Ci, f(out) + (cam * Ho * Wo + p0) * C, C, Act::kNone, wk);
+    linear(l, col, m, 9 * Ci, f(out) + (cam * Ho * Wo + p0) * C, C, Act::kNone, wk, packed);
   });
 }
 

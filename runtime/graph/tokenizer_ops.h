@@ -71,6 +71,7 @@ VitBlockScratch vit_block_scratch(const ModelConfig& c, int64_t workers);
 // A 3×3 FPN conv as im2col rows: per worker [kRows][9·C].
 struct ConvScratch {
   ScratchShape s;
+  int64_t packed;  // shared: the int8 weight packed ahead (S8Prepack)
   int64_t cols;
 };
 ConvScratch conv3x3_scratch(const ModelConfig& c, int64_t workers);
@@ -105,6 +106,7 @@ CrossAttnScratch cross_attn_scratch(const ModelConfig& c, int64_t workers);
 // FFN: per worker the hidden rows [kRows][ffn_dim].
 struct FfnScratch {
   ScratchShape s;
+  int64_t packed[2];  // shared: ffn1's and ffn2's int8 weights packed ahead (S8Prepack)
   int64_t hidden;
 };
 FfnScratch ffn_scratch(const ModelConfig& c, int64_t workers);

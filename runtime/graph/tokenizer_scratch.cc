@@ -22,6 +22,9 @@ ScratchShape shape(const Carver& shared, const Carver& slice, int64_t workers) {
 // Per-worker floats of one ViT attention head: fp32 or int8 (a block whose qkv projection
 // is int8 runs its attention in int8, runtime/kernels/ref/attention.h), whichever is larger,
 // plus room to align the start up to 64 bytes.
+// Floats of a shared part that holds a weight of (in, out) packed ahead (S8Prepack).
+int64_t packed_floats(int64_t in, int64_t out) { return static_cast<int64_t>(S8Prepack::bytes(in, out) / sizeof(float)); }
+
 int64_t vit_attention_floats(int64_t n_tokens, int64_t hd) {
   const size_t f = kern::attention_scratch_bytes(n_tokens, hd), q = kern::attention_s8_scratch_bytes(n_tokens, hd);
   return static_cast<int64_t>((f > q ? f : q) / sizeof(float)) + 16;
@@ -43,9 +46,6 @@ VitBlockScratch vit_block_scratch(const ModelConfig& c, int64_t workers) {
   Carver shared, slice;
   r.qkv = shared.take(T * 3 * d);
   r.attn_out = shared.take(T * d);
-  auto packed_floats = [](int64_t in, int64_t out) {
-    return static_cast<int64_t>(S8Prepack::bytes(in, out) / sizeof(float));
-  };
   const int64_t qkv_floats = packed_floats(d, 3 * d);
   r.packed[0] = qkv_floats <= T * d ? r.attn_out : shared.take(qkv_floats);
   Carver mlp;
@@ -65,6 +65,7 @@ VitBlockScratch vit_block_scratch(const ModelConfig& c, int64_t workers) {
 ConvScratch conv3x3_scratch(const ModelConfig& c, int64_t workers) {
   ConvScratch r;
   Carver shared, slice;
+  r.packed = shared.take(packed_floats(9 * c.c_bev, c.c_bev));
   r.cols = slice.take(kRows * 9 * c.c_bev);
   r.s = shape(shared, slice, workers);
   return r;
@@ -112,6 +113,8 @@ CrossAttnScratch cross_attn_scratch(const ModelConfig& c, int64_t workers) {
 FfnScratch ffn_scratch(const ModelConfig& c, int64_t workers) {
   FfnScratch r;
   Carver shared, slice;
+  r.packed[0] = shared.take(packed_floats(c.c_bev, c.ffn_dim));
+  r.packed[1] = shared.take(packed_floats(c.ffn_dim, c.c_bev));
   r.hidden = slice.take(kRows * c.ffn_dim);
   r.s = shape(shared, slice, workers);
   return r;

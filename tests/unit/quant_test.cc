@@ -256,6 +256,62 @@ TEST(QuantModel, EveryKernelSetAgreesWithScalarInEveryPrecision) {
   kern::select_kernels("auto");
 }
 
+// Full mode in int8 on every kernel set against the scalar set: the decoder's blocks and the
+// heads too (x86-avx512 packs the decoder blocks' int8 weights once per frame, runtime/graph/
+// linear.h S8Prepack; the scalar set reads the file's rows). As above, a set's own difference
+// must stay well below what quantising costs, per decoder output: the scene and view tokens
+// (the decoder blocks) and the occupancy. (Not the RGB head: there x86-avx512's difference,
+// 1 − cos = 6.1e-4, is above half of the quantisation's, 5.1e-4, with or without the packing;
+// docs/accuracy.md.)
+TEST(QuantModel, FullModeInt8EveryKernelSetAgreesWithScalar) {
+  TinyModel t;
+  Loaded f;
+  ASSERT_TRUE(f.load(t.cfg, t.f32).ok());
+  std::vector<std::vector<float>> frames = {t.frame};
+  std::map<std::string, LayerStats> stats;
+  ASSERT_TRUE(calibrate(f.mf, t.rig, frames, nullptr, &stats).ok());
+  std::vector<ModelTensor> q;
+  QuantSummary sum;
+  ASSERT_TRUE(quantize_tensors(t.f32, precision_plan(t.cfg, DType::kI8, {}), stats, CalibMethod::kMse, 99.99, 1, &q,
+                               &sum).ok());
+  Loaded l;
+  ASSERT_TRUE(l.load(t.cfg, q).ok());
+  const int outs[] = {Decoder::kOutScene, Decoder::kOutView, Decoder::kOutOccupancy};
+  auto run_full = [&](const ModelFile& mf, const char* kernels) {
+    PipelineOptions opts;
+    opts.mode = RunMode::kFull;
+    opts.kernels = kernels;
+    HostPipeline ht;
+    std::vector<std::vector<float>> got;
+    EXPECT_TRUE(make_pipeline(mf, t.rig, opts, &ht).ok()) << kernels;
+    if (!ht.pipe) return got;
+    std::memcpy(ht.pipe->input().data, t.frame.data(), ht.pipe->input().nbytes());
+    EXPECT_TRUE(ht.pipe->run().ok()) << kernels;
+    for (int o : outs) {
+      const TensorView v = ht.pipe->decoder().output(o);
+      got.emplace_back(v.f32(), v.f32() + v.numel());
+    }
+    return got;
+  };
+  const std::vector<std::vector<float>> fp32 = run_full(f.mf, "scalar"), scalar = run_full(l.mf, "scalar");
+  ASSERT_EQ(fp32.size(), 3u);
+  ASSERT_EQ(scalar.size(), 3u);
+  const kern::KernelSet* sets[kern::kMaxKernelSets];
+  const int n_sets = kern::available_kernels(sets, kern::kMaxKernelSets);
+  for (int i = 0; i < n_sets; ++i) {
+    const std::string name = sets[i]->name;
+    if (name == "scalar") continue;
+    const std::vector<std::vector<float>> got = run_full(l.mf, name.c_str() + name.find('-') + 1);
+    ASSERT_EQ(got.size(), 3u) << name;
+    for (size_t o = 0; o < got.size(); ++o) {
+      const double set_noise = 1.0 - cosine(scalar[o], got[o]), quant_noise = 1.0 - cosine(fp32[o], scalar[o]);
+      EXPECT_LT(set_noise, 0.5 * quant_noise) << name << " " << Decoder::output_name(outs[o]) << ": " << set_noise
+                                               << " vs " << quant_noise;
+    }
+  }
+  kern::select_kernels("auto");
+}
+
 TEST(QuantModel, BadRecordsAreClearErrors) {
   TinyModel t;
   std::map<std::string, LayerStats> stats;
