@@ -216,6 +216,38 @@ TEST(KernelBranches, ExpRowsOnLargeAndMaskedScores) {
       }
 }
 
+// A negative or zero scale (the kernels' contract allows any finite scale): the row maximum
+// is that of x·scale, over the row's own lanes. Finite scores only (−inf·scale would be +inf).
+TEST(KernelBranches, SoftmaxAndExpRowsWithANegativeOrZeroScale) {
+  FAST_OR_SKIP(sets);
+  SplitMix64 r{44};
+  for (const kern::KernelSet* ks : sets)
+    for (int64_t n : {1, 2, 15, 16, 17, 33, 100})
+      for (float scale : {-1.0f, -0.17f, 0.0f}) {
+        const int64_t rows = 6, ld = n + 3;
+        std::vector<float> x(static_cast<size_t>(rows * ld), 12345.0f);
+        for (int64_t i = 0; i < rows; ++i)
+          for (int64_t j = 0; j < n; ++j) x[static_cast<size_t>(i * ld + j)] = r.uniform(-20.0f, 20.0f);
+        std::vector<float> a = x, b = x, c = x, d = x;
+        kern::scalar_kernels()->softmax_f32(a.data(), rows, n, ld, scale);
+        ks->softmax_f32(b.data(), rows, n, ld, scale);
+        ref::exp_rows_f32(c.data(), rows, n, ld, scale);
+        ks->exp_rows_f32(d.data(), rows, n, ld, scale);
+        for (size_t k = 0; k < a.size(); ++k) {
+          if (static_cast<int64_t>(k) % ld >= n) {
+            ASSERT_EQ(b[k], 12345.0f) << ks->name << " softmax wrote past n";
+            ASSERT_EQ(d[k], 12345.0f) << ks->name << " exp rows wrote past n";
+            continue;
+          }
+          // Scores up to 20: the fused x·scale − max may differ by ulp(20) in the exponent.
+          ASSERT_NEAR(b[k], a[k], (2e-6 + 40.0 * 0x1p-24) * a[k] + 1e-9)
+              << ks->name << " softmax n " << n << " scale " << scale << " at " << k;
+          // The vector exp against std::exp: a few ulp over x·scale − max down to −14.
+          ASSERT_NEAR(d[k], c[k], 1e-6f * c[k] + 1e-30f) << ks->name << " exp rows n " << n << " scale " << scale;
+        }
+      }
+}
+
 // Row quantisation on a rounding boundary: q = round(x · (1 / (max/127))). For this row
 // maximum 1/(m/127) and 127/m are different floats, and x · each rounds to a different
 // integer (2 vs 1): a kernel that computes its inverse scale the other way is not bit-exact.

@@ -38,10 +38,14 @@ void softmax_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
   const __m512 sc = _mm512_set1_ps(scale);
   for (int64_t r = 0; r < rows; ++r) {
     float* xr = x + r * ld;
+    // The maximum of x·scale over the row's lanes only (a padding lane would be −inf·scale,
+    // +inf for a negative scale); for scale > 0 it equals max(x)·scale (rounding is monotonic).
     __m512 mx = _mm512_set1_ps(-INFINITY);
-    for (int64_t i = 0; i < n; i += 16)
-      mx = _mm512_max_ps(mx, _mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), mask16(n - i), xr + i));
-    const float m = _mm512_reduce_max_ps(mx) * scale;
+    for (int64_t i = 0; i < n; i += 16) {
+      const __mmask16 k = mask16(n - i);
+      mx = _mm512_mask_max_ps(mx, k, mx, _mm512_mul_ps(_mm512_maskz_loadu_ps(k, xr + i), sc));
+    }
+    const float m = _mm512_reduce_max_ps(mx);
     const __m512 vm = _mm512_set1_ps(m);
     __m512 sum = _mm512_setzero_ps();
     for (int64_t i = 0; i < n; i += 16) {
@@ -65,9 +69,11 @@ void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
   for (int64_t r = 0; r < rows; ++r) {
     float* xr = x + r * ld;
     if (n <= 0) continue;
-    __m512 mx = _mm512_set1_ps(-INFINITY);
-    for (int64_t i = 0; i < n; i += 16)
-      mx = _mm512_max_ps(mx, _mm512_mul_ps(_mm512_mask_loadu_ps(_mm512_set1_ps(-INFINITY), mask16(n - i), xr + i), sc));
+    __m512 mx = _mm512_set1_ps(-INFINITY);  // over the row's lanes only, as in softmax_f32
+    for (int64_t i = 0; i < n; i += 16) {
+      const __mmask16 k = mask16(n - i);
+      mx = _mm512_mask_max_ps(mx, k, mx, _mm512_mul_ps(_mm512_maskz_loadu_ps(k, xr + i), sc));
+    }
     const __m512 vm = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
     for (int64_t i = 0; i < n; i += 16) {
       const __mmask16 k = mask16(n - i);
