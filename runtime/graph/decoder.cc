@@ -130,7 +130,7 @@ Status Decoder::build_graph() {
 
   // Occupancy (from the tokenizer's scene tokens), then the view heads, camera by camera.
   outputs_[kOutOccupancy] = mem_.add(kOutputNames[kOutOccupancy], c.occ_grid[0], c.occ_grid[1], c.occ_grid[2], kOccClasses);
-  occ_plan_ = plan_occ_head(c);
+  occ_plan_ = plan_occ_head(c, kOccBandRows, nw);
   add_node(Op::kOccHead, in_scene_, outputs_[kOutOccupancy], static_cast<size_t>(occ_plan_.total), 0);
   outputs_[kOutRgb] = mem_.add(kOutputNames[kOutRgb], c.n_cams, H, W, 3);
   outputs_[kOutDepth] = mem_.add(kOutputNames[kOutDepth], c.n_cams, H, W);
@@ -471,9 +471,17 @@ void Decoder::exec_final_norm(const Node& n) {
   ref::layernorm_f32(x + (1 + kSceneTokens) * D, nv_, D, w_.norm.g, w_.norm.b, kLnEps, view);
 }
 
-// Occupancy head (docs/model.md §7) on the tokenizer's scene tokens (runtime/graph/heads_occ.cc).
+// Occupancy head (docs/model.md §7) on the tokenizer's scene tokens (runtime/graph/heads_occ.cc),
+// its bands spread over the workers.
 void Decoder::exec_occ_head(const Node& n) {
-  run_occ_head(ctx_, cfg_, w_.occ, occ_plan_, occ_film_, occ_axes_, f(n.in), f(n.scratch), f(n.out[0]));
+  HeadPool pool;
+  pool.ctx0 = ctx_;
+  pool.self = this;
+  pool.run = [](void* self, int tasks, HeadPool::Task fn, void* arg) {
+    const Decoder* d = static_cast<const Decoder*>(self);
+    d->parallel(tasks, [&](int t, int wk) { fn(arg, t, wk, d->head_ctx(wk)); });
+  };
+  run_occ_head(pool, cfg_, w_.occ, occ_plan_, occ_film_, occ_axes_, f(n.in), f(n.scratch), f(n.out[0]));
 }
 
 // View head n.index (0 rgb, 1 depth, 2 sem), camera by camera (runtime/graph/heads_view.cc);

@@ -11,6 +11,7 @@
 // run() follows, so the two cannot disagree.
 #pragma once
 #include <cstdint>
+#include <type_traits>
 
 #include "runtime/core/config.h"
 #include "runtime/graph/decoder_weights.h"
@@ -26,6 +27,26 @@ struct HeadCtx {
   // packed: l's int8 weights from an S8Prepack (runtime/graph/linear.h), or null.
   void linear(const LinearW& l, const float* x, int64_t M, int64_t ldx, float* y, int64_t ldy,
               kern::Act act = kern::Act::kNone, const int8_t* packed = nullptr) const;
+};
+
+// The decoder's workers as a head spreads tasks over them: for_each(n, fn) calls
+// fn(task, worker, ctx) for every task in [0, n), ctx the calling worker's (its Linear pack
+// buffer). With `run` null the tasks run in order on the caller, as worker 0 with `ctx0`.
+struct HeadPool {
+  using Task = void (*)(void* arg, int task, int worker, const HeadCtx& ctx);
+  HeadCtx ctx0;
+  void* self = nullptr;
+  void (*run)(void* self, int n, Task fn, void* arg) = nullptr;
+
+  template <class F>
+  void for_each(int n, F&& fn) const {
+    using Fn = typename std::remove_reference<F>::type;
+    if (run == nullptr) {
+      for (int t = 0; t < n; ++t) fn(t, 0, ctx0);
+      return;
+    }
+    run(self, n, [](void* arg, int t, int wk, const HeadCtx& c) { (*static_cast<Fn*>(arg))(t, wk, c); }, &fn);
+  }
 };
 
 constexpr int64_t kHeadRows = 64;     // pixels per im2col / Linear chunk
@@ -62,20 +83,27 @@ int64_t depth_adaptor_floats(const ModelConfig& cfg);
 void run_depth_adaptor(const HeadCtx& ctx, const ModelConfig& cfg, const DepthAdaptorW& w, const float* tokens,
                        float* z, float* ab, float* scratch);
 
+// The scratch: the BEV plane and its depthwise-conv copy shared, then one slice per worker
+// (the OccAdaptor's rows and a band's volume): the bands are the tasks, so the workers run
+// different bands at once, each in its own slice.
 struct OccHeadPlan {
   int64_t Hb, Wb, Hu, Wu, S, Cv, X, Y, Z;
   int64_t band;       // output rows (along y) per band
   int64_t band_rows;  // largest number of volume rows one output band needs (with the refinement halo)
-  int64_t ln, e, plane, plane_tmp, up_rows, up_a, up_b, vol, vol_g, vol_t, col, logits, total;
+  int64_t plane, plane_tmp;  // shared parts
+  int64_t ln, e, up_rows, up_a, up_b, vol, vol_g, vol_t, col, logits;  // in a worker's slice
+  int64_t slice, workers, total;  // slice w starts at total − (workers − w)·slice
+  int64_t slice_at(int w) const { return total - (workers - w) * slice; }
 };
-OccHeadPlan plan_occ_head(const ModelConfig& cfg, int64_t band = kOccBandRows);
+OccHeadPlan plan_occ_head(const ModelConfig& cfg, int64_t band = kOccBandRows, int64_t workers = 1);
 // Persistent tables the occupancy head computes at init: FiLM (γ, β) per slice [S][2·Cv]
 // and the resampling axes (heads::occupancy_axes_view).
 int64_t occ_film_floats(const ModelConfig& cfg);
 int64_t occ_axes_floats(const ModelConfig& cfg);
 void init_occ_tables(const ModelConfig& cfg, const OccHeadW& w, float* film, float* axes);
-// scene [1024][c_tok] (raster) → occ [X][Y][Z][18]; scratch: plan.total floats.
-void run_occ_head(const HeadCtx& ctx, const ModelConfig& cfg, const OccHeadW& w, const OccHeadPlan& plan,
+// scene [1024][c_tok] (raster) → occ [X][Y][Z][18]; scratch: plan.total floats, on at most
+// plan.workers workers of `pool`. The result does not depend on the number of workers.
+void run_occ_head(const HeadPool& pool, const ModelConfig& cfg, const OccHeadW& w, const OccHeadPlan& plan,
                   const float* film, const float* axes, const float* scene, float* scratch, float* occ);
 
 }  // namespace dtrt

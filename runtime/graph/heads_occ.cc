@@ -65,7 +65,7 @@ RowRange shrink(RowRange r, int64_t H) { return {r.lo == 0 ? 0 : r.lo + 1, r.hi 
 
 }  // namespace
 
-OccHeadPlan plan_occ_head(const ModelConfig& c, int64_t band) {
+OccHeadPlan plan_occ_head(const ModelConfig& c, int64_t band, int64_t workers) {
   OccHeadPlan p{};
   p.band = band < 1 ? 1 : band;
   p.Hb = c.bev_h, p.Wb = c.bev_w, p.Hu = p.Hb << c.occ_up, p.Wu = p.Wb << c.occ_up;
@@ -84,11 +84,11 @@ OccHeadPlan plan_occ_head(const ModelConfig& c, int64_t band) {
     up_map = std::max(up_map, rows * 2 * w * cn);
   }
   const int64_t vol = p.band_rows * p.Wu * p.S * p.Cv;
-  ScratchCarve k;
+  ScratchCarve shared, k;
+  p.plane = shared.take(p.Hb * p.Wb * Co);
+  p.plane_tmp = shared.take(p.Hb * p.Wb * Co);
   p.ln = k.take(kHeadRows * c.c_tok);
   p.e = k.take(kHeadRows * E);
-  p.plane = k.take(p.Hb * p.Wb * Co);
-  p.plane_tmp = k.take(p.Hb * p.Wb * Co);
   p.up_rows = k.take(up_rows);
   p.up_a = k.take(up_map);
   p.up_b = k.take(up_map);
@@ -97,7 +97,9 @@ OccHeadPlan plan_occ_head(const ModelConfig& c, int64_t band) {
   p.vol_t = k.take(c.occ_refine ? vol : 0);
   p.col = k.take(c.occ_refine ? kHeadRows * 27 * p.Cv : 0);
   p.logits = k.take(std::max(p.band_rows * p.Wu * p.S * kOccClasses, kHeadRows * p.Cv));  // also the 3D conv chunk
-  p.total = k.total;
+  p.workers = workers < 1 ? 1 : workers;
+  p.slice = k.total;
+  p.total = shared.total + p.workers * p.slice;
   return p;
 }
 
@@ -132,73 +134,99 @@ void init_occ_tables(const ModelConfig& c, const OccHeadW& w, float* film, float
   heads::occupancy_axis(Z, r[2], r[5], kOccSlices, pc[2], pc[5], ix + 2 * (X + Y), ix + 2 * (X + Y) + Z, lw + X + Y);
 }
 
-void run_occ_head(const HeadCtx& ctx, const ModelConfig& c, const OccHeadW& w, const OccHeadPlan& P,
-                  const float* film, const float* axes, const float* scene, float* s, float* occ) {
-  const int64_t D = c.c_tok, p = c.tok_patch, Co = c.occ_dim, E = p * p * Co, Hb = P.Hb, Wb = P.Wb, N = Hb * Wb;
-  const int64_t S = P.S, Cv = P.Cv, Hu = P.Hu, Wu = P.Wu, K = kOccClasses, n_up = c.occ_up;
-  // OccAdaptor: LN + Linear per token, unpatchified into the BEV plane; DW + PW + GELU.
+namespace {
+
+// OccAdaptor: LN + Linear per token, unpatchified into the BEV plane; DW + PW + GELU. Tasks:
+// chunks of tokens, then bands of plane rows (the depthwise conv reads its neighbours' rows,
+// so the pointwise Linear that overwrites the plane waits for all of it).
+void occ_adaptor(const HeadPool& pool, const ModelConfig& c, const OccHeadW& w, const OccHeadPlan& P,
+                 const float* scene, float* s) {
+  const int64_t D = c.c_tok, p = c.tok_patch, Co = c.occ_dim, E = p * p * Co, Hb = P.Hb, Wb = P.Wb;
   float* plane = s + P.plane;
-  for (int64_t r = 0; r < kSceneTokens; r += kHeadRows) {
-    const int64_t m = std::min(kHeadRows, kSceneTokens - r);
-    ctx.ks->layernorm_f32(scene + r * D, m, D, w.norm.g, w.norm.b, kLnEps, s + P.ln);
-    ctx.linear(w.proj, s + P.ln, m, D, s + P.e, E);
+  pool.for_each(static_cast<int>((kSceneTokens + kHeadRows - 1) / kHeadRows), [&](int t, int wk, const HeadCtx& ctx) {
+    float* ws = s + P.slice_at(wk);
+    const int64_t r = t * kHeadRows, m = std::min(kHeadRows, kSceneTokens - r);
+    ctx.ks->layernorm_f32(scene + r * D, m, D, w.norm.g, w.norm.b, kLnEps, ws + P.ln);
+    ctx.linear(w.proj, ws + P.ln, m, D, ws + P.e, E);
     for (int64_t i = 0; i < m; ++i) {
       const int64_t ti = (r + i) / kTokGrid, tj = (r + i) % kTokGrid;
       for (int64_t dy = 0; dy < p; ++dy)
-        std::memcpy(plane + ((p * ti + dy) * Wb + p * tj) * Co, s + P.e + i * E + dy * p * Co,
+        std::memcpy(plane + ((p * ti + dy) * Wb + p * tj) * Co, ws + P.e + i * E + dy * p * Co,
                     static_cast<size_t>(p * Co) * sizeof(float));
     }
-  }
-  heads::depthwise_conv3x3_rows(*ctx.ks, heads::whole_map(plane, Hb, Wb, Co), w.dw.w, w.dw.b, 0, Hb, s + P.plane_tmp);
-  ctx.linear(w.pw, s + P.plane_tmp, N, Co, plane, Co);
-  ctx.ks->gelu_f32(plane, N * Co);
+  });
+  const int64_t rows = 4;  // plane rows per task
+  const int tasks = static_cast<int>((Hb + rows - 1) / rows);
+  pool.for_each(tasks, [&](int t, int, const HeadCtx& ctx) {
+    const int64_t y0 = t * rows, y1 = std::min(Hb, y0 + rows);
+    heads::depthwise_conv3x3_rows(*ctx.ks, heads::whole_map(plane, Hb, Wb, Co), w.dw.w, w.dw.b, y0, y1,
+                                  s + P.plane_tmp + y0 * Wb * Co);
+  });
+  pool.for_each(tasks, [&](int t, int, const HeadCtx& ctx) {
+    const int64_t y0 = t * rows, y1 = std::min(Hb, y0 + rows), at = y0 * Wb * Co;
+    ctx.linear(w.pw, s + P.plane_tmp + at, (y1 - y0) * Wb, Co, plane + at, Co);
+    ctx.ks->gelu_f32(plane + at, (y1 - y0) * Wb * Co);
+  });
+}
 
-  const heads::OccAxes ax = heads::occupancy_axes_view(axes, P.X, P.Y, P.Z);
-  float *vol = s + P.vol, *g = s + P.vol_g, *t = s + P.vol_t, *lg = s + P.logits;
-  const int64_t per_row = Wu * S;  // voxels per volume row
-  for (int64_t iy0 = 0; iy0 < P.Y; iy0 += P.band) {
-    const int64_t iy1 = std::min(P.Y, iy0 + P.band);
-    RowRange lgr, vr;
-    band_rows(c, Hu, iy0, iy1, &lgr, &vr);
-    // The transposed-conv stack on exactly the rows this band needs.
-    const float* u = plane;
-    int64_t u_row0 = 0, cu = Co;
-    for (int64_t i = 0; i < n_up; ++i) {
-      const int64_t lo = vr.lo >> (n_up - i), hi = vr.hi >> (n_up - i), wi = Wb << i, cn = cfg_occ_channels(c, i + 1);
-      float* dst = s + (i % 2 == 0 ? P.up_a : P.up_b);
-      ctx.linear(w.up[i], u + (lo - u_row0) * wi * cu, (hi - lo + 1) * wi, cu, s + P.up_rows, 4 * cn);
-      heads::upsample2x2_scatter_f32(s + P.up_rows, hi - lo + 1, wi, cn, dst);
-      ctx.ks->gelu_f32(dst, 2 * (hi - lo + 1) * 2 * wi * cn);
-      u = dst, u_row0 = 2 * lo, cu = cn;
-    }
-    // Height FiLM: slice k of cell (y, x) is GELU(u·(1 + γ_k) + β_k).
-    for (int64_t y = vr.lo; y <= vr.hi; ++y)
-      for (int64_t x = 0; x < Wu; ++x) {
-        const float* uc = u + ((y - u_row0) * Wu + x) * Cv;
-        for (int64_t k = 0; k < S; ++k) {
-          const float* gb = film + k * 2 * Cv;
-          float* v = vol + (((y - vr.lo) * Wu + x) * S + k) * Cv;
-          for (int64_t ch = 0; ch < Cv; ++ch) v[ch] = uc[ch] * (1.0f + gb[ch]) + gb[Cv + ch];
-        }
-      }
-    ctx.ks->gelu_f32(vol, vr.n() * per_row * Cv);
-    // 3D refinement: v += conv2(GELU(conv1(GELU(v)))); each conv shrinks the valid rows by one.
-    RowRange valid = vr;
-    for (uint32_t b = 0; b < c.occ_refine; ++b) {
-      const int64_t off = (valid.lo - vr.lo) * per_row * Cv, cnt = valid.n() * per_row * Cv;
-      std::memcpy(g + off, vol + off, static_cast<size_t>(cnt) * sizeof(float));
-      ctx.ks->gelu_f32(g + off, cnt);
-      const RowRange r1 = shrink(valid, Hu), r2 = shrink(r1, Hu);
-      conv3d_rows(ctx, w.refine[b][0], MapRows{g, vr.lo, vr.n(), Hu, Wu, Cv}, S, r1, false, s + P.col, lg, t);
-      ctx.ks->gelu_f32(t + (r1.lo - vr.lo) * per_row * Cv, r1.n() * per_row * Cv);
-      conv3d_rows(ctx, w.refine[b][1], MapRows{t, vr.lo, vr.n(), Hu, Wu, Cv}, S, r2, true, s + P.col, lg, vol);
-      valid = r2;
-    }
-    // The 1×1×1 classifier on the sampled rows, then the trilinear resampling of the band.
-    ctx.linear(w.cls, vol + (lgr.lo - vr.lo) * per_row * Cv, lgr.n() * per_row, Cv, lg, K);
-    heads::resample_occupancy_rows_f32(MapRows{lg, lgr.lo, lgr.n(), Hu, Wu, S * K}, K, ax, P.X, P.Y, P.Z, iy0, iy1,
-                                       occ);
+// Output rows [iy0, iy1) of the occupancy from the plane, in the slice `ws` of one worker.
+void occ_band(const HeadCtx& ctx, const ModelConfig& c, const OccHeadW& w, const OccHeadPlan& P, const float* film,
+              const heads::OccAxes& ax, const float* plane, float* ws, int64_t iy0, int64_t iy1, float* occ) {
+  const int64_t Co = c.occ_dim, Wb = P.Wb, S = P.S, Cv = P.Cv, Hu = P.Hu, Wu = P.Wu, K = kOccClasses;
+  const int64_t n_up = c.occ_up, per_row = Wu * S;  // voxels per volume row
+  float *vol = ws + P.vol, *g = ws + P.vol_g, *t = ws + P.vol_t, *lg = ws + P.logits;
+  RowRange lgr, vr;
+  band_rows(c, Hu, iy0, iy1, &lgr, &vr);
+  // The transposed-conv stack on exactly the rows this band needs.
+  const float* u = plane;
+  int64_t u_row0 = 0, cu = Co;
+  for (int64_t i = 0; i < n_up; ++i) {
+    const int64_t lo = vr.lo >> (n_up - i), hi = vr.hi >> (n_up - i), wi = Wb << i, cn = cfg_occ_channels(c, i + 1);
+    float* dst = ws + (i % 2 == 0 ? P.up_a : P.up_b);
+    ctx.linear(w.up[i], u + (lo - u_row0) * wi * cu, (hi - lo + 1) * wi, cu, ws + P.up_rows, 4 * cn);
+    heads::upsample2x2_scatter_f32(ws + P.up_rows, hi - lo + 1, wi, cn, dst);
+    ctx.ks->gelu_f32(dst, 2 * (hi - lo + 1) * 2 * wi * cn);
+    u = dst, u_row0 = 2 * lo, cu = cn;
   }
+  // Height FiLM: slice k of cell (y, x) is GELU(u·(1 + γ_k) + β_k).
+  for (int64_t y = vr.lo; y <= vr.hi; ++y)
+    for (int64_t x = 0; x < Wu; ++x) {
+      const float* uc = u + ((y - u_row0) * Wu + x) * Cv;
+      for (int64_t k = 0; k < S; ++k) {
+        const float* gb = film + k * 2 * Cv;
+        float* v = vol + (((y - vr.lo) * Wu + x) * S + k) * Cv;
+        for (int64_t ch = 0; ch < Cv; ++ch) v[ch] = uc[ch] * (1.0f + gb[ch]) + gb[Cv + ch];
+      }
+    }
+  ctx.ks->gelu_f32(vol, vr.n() * per_row * Cv);
+  // 3D refinement: v += conv2(GELU(conv1(GELU(v)))); each conv shrinks the valid rows by one.
+  RowRange valid = vr;
+  for (uint32_t b = 0; b < c.occ_refine; ++b) {
+    const int64_t off = (valid.lo - vr.lo) * per_row * Cv, cnt = valid.n() * per_row * Cv;
+    std::memcpy(g + off, vol + off, static_cast<size_t>(cnt) * sizeof(float));
+    ctx.ks->gelu_f32(g + off, cnt);
+    const RowRange r1 = shrink(valid, Hu), r2 = shrink(r1, Hu);
+    conv3d_rows(ctx, w.refine[b][0], MapRows{g, vr.lo, vr.n(), Hu, Wu, Cv}, S, r1, false, ws + P.col, lg, t);
+    ctx.ks->gelu_f32(t + (r1.lo - vr.lo) * per_row * Cv, r1.n() * per_row * Cv);
+    conv3d_rows(ctx, w.refine[b][1], MapRows{t, vr.lo, vr.n(), Hu, Wu, Cv}, S, r2, true, ws + P.col, lg, vol);
+    valid = r2;
+  }
+  // The 1×1×1 classifier on the sampled rows, then the trilinear resampling of the band.
+  ctx.linear(w.cls, vol + (lgr.lo - vr.lo) * per_row * Cv, lgr.n() * per_row, Cv, lg, K);
+  heads::resample_occupancy_rows_f32(MapRows{lg, lgr.lo, lgr.n(), Hu, Wu, S * K}, K, ax, P.X, P.Y, P.Z, iy0, iy1, occ);
+}
+
+}  // namespace
+
+void run_occ_head(const HeadPool& pool, const ModelConfig& c, const OccHeadW& w, const OccHeadPlan& P,
+                  const float* film, const float* axes, const float* scene, float* s, float* occ) {
+  occ_adaptor(pool, c, w, P, scene, s);
+  const heads::OccAxes ax = heads::occupancy_axes_view(axes, P.X, P.Y, P.Z);
+  const int bands = static_cast<int>((P.Y + P.band - 1) / P.band);
+  pool.for_each(bands, [&](int b, int wk, const HeadCtx& ctx) {
+    const int64_t iy0 = b * P.band, iy1 = std::min(P.Y, iy0 + P.band);
+    occ_band(ctx, c, w, P, film, ax, s + P.plane, s + P.slice_at(wk), iy0, iy1, occ);
+  });
 }
 
 }  // namespace dtrt

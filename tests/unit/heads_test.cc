@@ -14,6 +14,7 @@
 
 #include "host/config_json.h"
 #include "host/seeded_init.h"
+#include "host/thread_pool.h"
 #include "runtime/graph/decoder_weights.h"
 #include "runtime/graph/heads.h"
 #include "runtime/graph/heads_exec.h"
@@ -356,7 +357,9 @@ std::vector<float> occ_head(Heads& h, const kern::KernelSet* ks, int64_t band, c
   init_occ_tables(h.cfg, h.w->occ, film.data(), axes.data());
   std::vector<float> scratch(static_cast<size_t>(plan.total) + 16, std::nanf(""));
   std::vector<float> out(static_cast<size_t>(plan.X * plan.Y * plan.Z) * kOccClasses, -1.0f);
-  run_occ_head(h.ctx(ks), h.cfg, h.w->occ, plan, film.data(), axes.data(), scene.data(), aligned(&scratch), out.data());
+  HeadPool pool;
+  pool.ctx0 = h.ctx(ks);
+  run_occ_head(pool, h.cfg, h.w->occ, plan, film.data(), axes.data(), scene.data(), aligned(&scratch), out.data());
   return out;
 }
 
@@ -374,6 +377,46 @@ TEST(Heads, OccupancyHeadDoesNotDependOnItsBandSize) {
   for (float v : whole) mx = std::max(mx, static_cast<double>(std::fabs(v)));
   for (int i = 0; i < n; ++i)
     EXPECT_LE(max_abs_diff(occ_head(*h, sets[i], 16, scene), whole), 1e-5 * mx + 1e-6) << sets[i]->name;
+}
+
+// The bands are the occupancy head's tasks (run_occ_head on a HeadPool): on two workers, each
+// in its own scratch slice, the result is the one worker's bit for bit, on every set.
+TEST(Heads, OccupancyHeadOnTwoWorkersEqualsOne) {
+  auto h = seeded_heads("tiny", {"occ_refine=1", "occ_up=2", "occ_vol_dim=4", "occ_grid=[40,36,6]"});
+  const std::vector<float> scene = random_floats(kTokGrid * kTokGrid * h->cfg.c_tok, 10);
+  ThreadPool threads(2);
+  std::vector<float> pack1(1 << 20);
+  struct Two {
+    ThreadPool* threads;
+    HeadCtx ctx[2];
+  };
+  const kern::KernelSet* sets[4];
+  const int n = kern::available_kernels(sets, 4);
+  for (int i = 0; i < n; ++i) {
+    const std::vector<float> one = occ_head(*h, sets[i], 5, scene);
+    Two two{&threads, {h->ctx(sets[i]), h->ctx(sets[i])}};
+    two.ctx[1].pack = pack1.data() + (16 - reinterpret_cast<uintptr_t>(pack1.data()) / 4 % 16) % 16;
+    HeadPool pool;
+    pool.self = &two;
+    pool.run = [](void* self, int tasks, HeadPool::Task fn, void* arg) {
+      struct Call {
+        Two* two;
+        HeadPool::Task fn;
+        void* arg;
+      } call{static_cast<Two*>(self), fn, arg};
+      static_cast<Two*>(self)->threads->run(tasks, [](void* c, int t, int wk) {
+        Call* k = static_cast<Call*>(c);
+        k->fn(k->arg, t, wk, k->two->ctx[wk]);
+      }, &call);
+    };
+    const OccHeadPlan plan = plan_occ_head(h->cfg, 5, 2);
+    std::vector<float> film(occ_film_floats(h->cfg)), axes(occ_axes_floats(h->cfg));
+    init_occ_tables(h->cfg, h->w->occ, film.data(), axes.data());
+    std::vector<float> scratch(static_cast<size_t>(plan.total) + 16, std::nanf(""));
+    std::vector<float> out(one.size(), -1.0f);
+    run_occ_head(pool, h->cfg, h->w->occ, plan, film.data(), axes.data(), scene.data(), aligned(&scratch), out.data());
+    EXPECT_EQ(0, std::memcmp(out.data(), one.data(), one.size() * sizeof(float))) << sets[i]->name;
+  }
 }
 
 void collect_name(void* ctx, const char* name, int64_t, int64_t) {
