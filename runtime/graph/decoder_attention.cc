@@ -120,6 +120,11 @@ struct MaskedS8Scratch {  // the layout of masked_attention_gemm_s8's scratch, 6
   float* sk;       // [nk]         key scales
   int32_t* ksum;   // [nk]         Σ_d kq (the u8×s8 kernels' offset correction)
   int8_t* kq;      // [nk][hd]     keys, per-row int8
+  int8_t* kg;      // [nk][hd]     a query tile's allowed keys of kq, side by side
+  float* skg;      // [nk]         their scales
+  int32_t* ksg;    // [nk]         their Σ_d kq
+  int8_t* kg_packed;  // kg in the kernel set's weight layout (KernelSet::pack_weights_s8)
+  int8_t* vg_packed;  // vg likewise
   int8_t* vq;      // [hd][nk]     values transposed, per-channel int8
   int8_t* vg;      // [hd + 1][nk] a query tile's allowed columns of vq; row hd all ones (Σ pq)
   float* deq_v;    // [hd + 1]     value scales, 1 for the ones row
@@ -147,6 +152,11 @@ MaskedS8Scratch masked_s8_layout(void* base, int64_t max_q_tile, int64_t nk, int
   l.sk = reinterpret_cast<float*>(take(n * f));
   l.ksum = reinterpret_cast<int32_t*>(take(n * 4));
   l.kq = reinterpret_cast<int8_t*>(take(n * h));
+  l.kg = reinterpret_cast<int8_t*>(take(n * h));
+  l.skg = reinterpret_cast<float*>(take(n * f));
+  l.ksg = reinterpret_cast<int32_t*>(take(n * 4));
+  l.kg_packed = reinterpret_cast<int8_t*>(take(kern::packed_weights_s8_bytes(hd, nk)));
+  l.vg_packed = reinterpret_cast<int8_t*>(take(kern::packed_weights_s8_bytes(nk, hd + 1)));
   l.vq = reinterpret_cast<int8_t*>(take(h * n));
   l.vg = reinterpret_cast<int8_t*>(take((h + 1) * n));
   l.deq_v = reinterpret_cast<float*>(take((h + 1) * f));
@@ -158,14 +168,33 @@ MaskedS8Scratch masked_s8_layout(void* base, int64_t max_q_tile, int64_t nk, int
   return l;
 }
 
-// The allowed columns of Vᵀ for one row of the summary, side by side, and a row of ones.
-void gather_allowed_values(const MaskedS8Scratch& l, const ref::MaskTiles& t, const uint8_t* row, int64_t hd,
-                           int64_t n) {
+// The allowed keys (rows of kq, their scales and sums) and the allowed columns of Vᵀ for one
+// row of the summary, side by side, and a row of ones; on a set with a weight layout of its
+// own both are then packed once for all the query blocks that share the row.
+void gather_allowed(const kern::KernelSet& ks, const MaskedS8Scratch& l, const ref::MaskTiles& t, const uint8_t* row,
+                    int64_t hd, int64_t n) {
   for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
+    std::memcpy(l.kg + col * hd, l.kq + c0 * hd, static_cast<size_t>(nc * hd));
+    std::memcpy(l.skg + col, l.sk + c0, static_cast<size_t>(nc) * sizeof(float));
+    std::memcpy(l.ksg + col, l.ksum + c0, static_cast<size_t>(nc) * sizeof(int32_t));
     for (int64_t d = 0; d < hd; ++d) std::memcpy(l.vg + d * n + col, l.vq + d * t.nk + c0, static_cast<size_t>(nc));
   });
   std::memset(l.vg + hd * n, 1, static_cast<size_t>(n));
   ref::weight_row_sums_s8(l.vg, hd + 1, n, l.vsum);
+  if (!ks.packs_s8_weights) return;
+  ks.pack_weights_s8(l.kg, hd, n, 0, n, l.kg_packed);
+  ks.pack_weights_s8(l.vg, n, hd + 1, 0, hd + 1, l.vg_packed);
+}
+
+// y[m][N] = the int8 Linear of x on weights w [N][K] (packed: their copy in the set's
+// layout, used when the set has one).
+void linear_s8_gathered(const kern::KernelSet& ks, const float* x, int64_t m, int64_t K, int64_t ldx, float in_scale,
+                        const int8_t* w, const int8_t* packed, const float* deq, const int32_t* wsum, int64_t N,
+                        float* y, int64_t ldy, void* pack) {
+  if (ks.packs_s8_weights)
+    return ks.linear_s8_packed(x, m, K, ldx, in_scale, packed, deq, wsum, nullptr, N, y, ldy, kern::Act::kNone,
+                               nullptr, 0.0f, pack);
+  ks.linear_s8(x, m, K, ldx, in_scale, w, deq, wsum, nullptr, N, y, ldy, kern::Act::kNone, nullptr, 0.0f, pack);
 }
 }  // namespace
 
@@ -204,22 +233,20 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
     }
     // Query tiles of one token group have the same row: gather once for all of them.
     if (!gathered || std::memcmp(gathered, row, static_cast<size_t>(t.n_kt)) != 0) {
-      gather_allowed_values(l, t, row, hd, n);
+      gather_allowed(ks, l, t, row, hd, n);
       gathered = row;
     }
     for (int64_t b0 = r0; b0 < r1; b0 += ref::kAttnBlockS8) {
       const int64_t m = r1 - b0 < ref::kAttnBlockS8 ? r1 - b0 : ref::kAttnBlockS8;
       const float* qb = q + b0 * ldq;
       const float sq = kern::query_block_scale_s8(ks, qb, ldq, m, hd, l.qs);
-      // S = Q·Kᵀ over the allowed runs, side by side in s [m][n].
-      for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
-        for (int64_t j = 0; j < nc; ++j) l.deq_s[col + j] = sq * l.sk[c0 + j];
-        ks.linear_s8(qb, m, hd, ldq, sq, l.kq + c0 * hd, l.deq_s + col, l.ksum + c0, nullptr, nc, l.s + col, n,
-                     kern::Act::kNone, nullptr, 0.0f, l.pack);
-      });
+      // S = Q·Kᵀ over the allowed keys, side by side in s [m][n] (one Linear: each output
+      // is the same int32 sum and epilogue as with a call per run).
+      for (int64_t j = 0; j < n; ++j) l.deq_s[j] = sq * l.skg[j];
+      linear_s8_gathered(ks, qb, m, hd, ldq, sq, l.kg, l.kg_packed, l.deq_s, l.ksg, n, l.s, n, l.pack);
       ks.exp_rows_f32(l.s, m, n, n, scale);
-      ks.linear_s8(l.s, m, n, n, 1.0f / 127.0f, l.vg, l.deq_v, l.vsum, nullptr, hd + 1, l.o, hd + 1, kern::Act::kNone,
-                   nullptr, 0.0f, l.pack);
+      linear_s8_gathered(ks, l.s, m, n, n, 1.0f / 127.0f, l.vg, l.vg_packed, l.deq_v, l.vsum, hd + 1, l.o, hd + 1,
+                         l.pack);
       ref::divide_by_weight_sum(l.o, m, hd, out + b0 * ldo, ldo);
     }
   }
