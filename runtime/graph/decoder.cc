@@ -430,7 +430,7 @@ void Decoder::exec_block(const Node& n) {
   parallel(n_chunks, [&](int t, int wk) {
     const int64_t r = t * kRows, m = T - r < kRows ? T - r : kRows;
     const BlockWorkerScratch w = block_worker_scratch(scratch, wk);
-    ref::layernorm_f32(x + r * D, m, D, bw.norm1.g, bw.norm1.b, kLnEps, w.ln);
+    ks_->layernorm_f32(x + r * D, m, D, bw.norm1.g, bw.norm1.b, kLnEps, w.ln);
     head_ctx(wk).linear(bw.qkv, w.ln, m, D, qkv + r * 3 * D, 3 * D, kern::Act::kNone, pq);
   });
   const float scale = 1.0f / std::sqrt(static_cast<float>(hd));
@@ -448,12 +448,12 @@ void Decoder::exec_block(const Node& n) {
     const BlockWorkerScratch w = block_worker_scratch(scratch, wk);
     const HeadCtx ctx = head_ctx(wk);
     ctx.linear(bw.proj, ao + r * D, m, D, y + r * D, D, kern::Act::kNone, pp);
-    ref::add_f32(y + r * D, x + r * D, y + r * D, m * D);
-    ref::layernorm_f32(y + r * D, m, D, bw.norm2.g, bw.norm2.b, kLnEps, w.ln);
+    ks_->add_f32(y + r * D, x + r * D, y + r * D, m * D);
+    ks_->layernorm_f32(y + r * D, m, D, bw.norm2.g, bw.norm2.b, kLnEps, w.ln);
     ctx.linear(bw.fc1, w.ln, m, D, w.hid, mlp, kern::Act::kNone, p1);
     ks_->gelu_f32(w.hid, m * mlp);
     ctx.linear(bw.fc2, w.hid, m, mlp, w.tmp, D, kern::Act::kNone, p2);
-    ref::add_f32(y + r * D, w.tmp, y + r * D, m * D);
+    ks_->add_f32(y + r * D, w.tmp, y + r * D, m * D);
   });
 }
 
@@ -464,11 +464,11 @@ void Decoder::exec_final_norm(const Node& n) {
   float* cls = f(n.out[0]);
   float* scene = f(n.out[1]);
   float* view = f(n.out[2]);
-  ref::layernorm_f32(x, 1, D, w_.norm.g, w_.norm.b, kLnEps, cls);
+  ks_->layernorm_f32(x, 1, D, w_.norm.g, w_.norm.b, kLnEps, cls);
   for (int32_t k = 0; k < kSceneTokens; ++k)
-    ref::layernorm_f32(x + (1 + k) * D, 1, D, w_.norm.g, w_.norm.b, kLnEps,
+    ks_->layernorm_f32(x + (1 + k) * D, 1, D, w_.norm.g, w_.norm.b, kLnEps,
                        scene + static_cast<int64_t>(tiles_.scene_order[k]) * D);
-  ref::layernorm_f32(x + (1 + kSceneTokens) * D, nv_, D, w_.norm.g, w_.norm.b, kLnEps, view);
+  ks_->layernorm_f32(x + (1 + kSceneTokens) * D, nv_, D, w_.norm.g, w_.norm.b, kLnEps, view);
 }
 
 // Occupancy head (docs/model.md §7) on the tokenizer's scene tokens (runtime/graph/heads_occ.cc),
