@@ -54,6 +54,21 @@ struct Shape {
 const Shape kShapes[] = {{1, 1, 1},   {3, 5, 7},     {16, 16, 12},  {17, 33, 13}, {31, 64, 25},
                          {64, 96, 24}, {65, 130, 37}, {100, 257, 50}, {7, 384, 1}, {130, 7, 70}};
 
+// A random int8 Linear of N × K: its weights (quantised with the int8 weight rule), the
+// dequantisation scales for input scale in_scale and the row sums the kernels take.
+struct S8Weights {
+  std::vector<int8_t> w;
+  std::vector<float> deq;
+  std::vector<int32_t> wsum;
+  S8Weights(SplitMix64* r, const Shape& s, float in_scale) : w(s.N * s.K), deq(s.N), wsum(s.N) {
+    auto wf = rnd(r, s.N * s.K);
+    std::vector<float> ws(s.N);
+    ref::quantize_weight_s8(wf.data(), s.N, s.K, w.data(), ws.data());
+    for (int64_t n = 0; n < s.N; ++n) deq[n] = in_scale * ws[n];
+    ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
+  }
+};
+
 TEST(GemmSimd, LinearF32MatchesReference) {
   SplitMix64 r{1};
   FAST_SETS_OR_SKIP(sets);
@@ -110,16 +125,15 @@ TEST(GemmSimd, LinearS8BitExact) {
     for (const Shape& s : kShapes)
       for (int mode = 0; mode < 3; ++mode) {  // 0: fp32 out, 1: fp32 + ReLU, 2: int8 out
         const int64_t ldx = s.K + 1, ldy = s.N + 3;
-        auto x = rnd(&r, s.M * ldx, -3.0f, 3.0f), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
+        auto x = rnd(&r, s.M * ldx, -3.0f, 3.0f);
+        const float in_scale = 2.5f / 127.0f;
+        const S8Weights sw(&r, s, in_scale);
+        const std::vector<int8_t>& w = sw.w;
+        const std::vector<float>& deq = sw.deq;
+        const std::vector<int32_t>& wsum = sw.wsum;
+        auto b = rnd(&r, s.N);
         x[0] = 1e9f;  // clamps
         if (x.size() > 2) x[2] = -INFINITY;
-        std::vector<int8_t> w(wf.size());
-        std::vector<float> ws(s.N), deq(s.N);
-        ref::quantize_weight_s8(wf.data(), s.N, s.K, w.data(), ws.data());
-        const float in_scale = 2.5f / 127.0f;
-        for (int64_t n = 0; n < s.N; ++n) deq[n] = in_scale * ws[n];
-        std::vector<int32_t> wsum(s.N);
-        ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
         std::vector<float> y0(s.M * ldy, 5.0f), y1(s.M * ldy, 5.0f);
         std::vector<int8_t> q0(s.M * ldy, 9), q1(s.M * ldy, 9);
         AlignedBuffer pack(kern::linear_pack_bytes(s.K));
@@ -151,14 +165,13 @@ TEST(GemmSimd, LinearS8BitExactAcrossTilesAndBlocks) {
     for (const Shape& s : shapes)
       for (int mode = 0; mode < 3; ++mode) {  // 0: fp32 out, no bias, 1: fp32 + ReLU, 2: int8 out + ReLU
         const int64_t ldx = s.K + 2, ldy = s.N + 1;
-        auto x = rnd(&r, s.M * ldx + 1, -3.0f, 3.0f), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
-        std::vector<int8_t> w(wf.size());
-        std::vector<float> ws(s.N), deq(s.N);
-        ref::quantize_weight_s8(wf.data(), s.N, s.K, w.data(), ws.data());
+        auto x = rnd(&r, s.M * ldx + 1, -3.0f, 3.0f);
         const float in_scale = 2.0f / 127.0f;
-        for (int64_t n = 0; n < s.N; ++n) deq[n] = in_scale * ws[n];
-        std::vector<int32_t> wsum(s.N);
-        ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
+        const S8Weights sw(&r, s, in_scale);
+        const std::vector<int8_t>& w = sw.w;
+        const std::vector<float>& deq = sw.deq;
+        const std::vector<int32_t>& wsum = sw.wsum;
+        auto b = rnd(&r, s.N);
         std::vector<float> y0(s.M * ldy + 1, 5.0f), y1(s.M * ldy + 1, 5.0f);
         std::vector<int8_t> q0(s.M * ldy + 1, 9), q1(s.M * ldy + 1, 9);
         AlignedBuffer pack(kern::linear_pack_bytes(s.K));
@@ -196,14 +209,13 @@ TEST(GemmSimd, LinearS8PackedWeightsBitExact) {
     for (const Shape& s : shapes)
       for (int mode = 0; mode < 3; ++mode) {  // 0: fp32 out, no bias, 1: fp32 + ReLU, 2: int8 out + ReLU
         const int64_t ldx = s.K + 1, ldy = s.N + 2;
-        auto x = rnd(&r, s.M * ldx, -3.0f, 3.0f), wf = rnd(&r, s.N * s.K), b = rnd(&r, s.N);
-        std::vector<int8_t> w(wf.size());
-        std::vector<float> ws(s.N), deq(s.N);
-        ref::quantize_weight_s8(wf.data(), s.N, s.K, w.data(), ws.data());
+        auto x = rnd(&r, s.M * ldx, -3.0f, 3.0f);
         const float in_scale = 2.0f / 127.0f;
-        for (int64_t n = 0; n < s.N; ++n) deq[n] = in_scale * ws[n];
-        std::vector<int32_t> wsum(s.N);
-        ref::weight_row_sums_s8(w.data(), s.N, s.K, wsum.data());
+        const S8Weights sw(&r, s, in_scale);
+        const std::vector<int8_t>& w = sw.w;
+        const std::vector<float>& deq = sw.deq;
+        const std::vector<int32_t>& wsum = sw.wsum;
+        auto b = rnd(&r, s.N);
 
         const size_t bytes = kern::packed_weights_s8_bytes(s.K, s.N);
         AlignedBuffer packed(bytes + 64);

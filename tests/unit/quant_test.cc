@@ -176,16 +176,21 @@ double cosine(const std::vector<float>& a, const std::vector<float>& b) {
   return ab / std::sqrt(aa * bb);
 }
 
+// The fp32 tiny model loaded, and its layers' statistics on the model's frame.
+Status load_and_calibrate(const TinyModel& t, Loaded* f, std::map<std::string, LayerStats>* stats) {
+  DTRT_RETURN_IF_ERROR(f->load(t.cfg, t.f32));
+  const std::vector<std::vector<float>> frames = {t.frame};
+  return calibrate(f->mf, t.rig, frames, nullptr, stats);
+}
+
 TEST(QuantModel, Int8AndBf16RunCloseToFp32) {
   TinyModel t;
   Loaded f;
-  ASSERT_TRUE(f.load(t.cfg, t.f32).ok());
+  std::map<std::string, LayerStats> stats;
+  ASSERT_TRUE(load_and_calibrate(t, &f, &stats).ok());
   Status st;
   const std::vector<float> ref = run(f.mf, t, &st);
   ASSERT_TRUE(st.ok()) << st.message;
-  std::vector<std::vector<float>> frames = {t.frame};
-  std::map<std::string, LayerStats> stats;
-  ASSERT_TRUE(calibrate(f.mf, t.rig, frames, nullptr, &stats).ok());
   for (DType d : {DType::kBF16, DType::kI8}) {
     std::vector<ModelTensor> q;
     QuantSummary sum;
@@ -208,10 +213,8 @@ TEST(QuantModel, Int8AndBf16RunCloseToFp32) {
 TEST(QuantModel, EveryKernelSetAgreesWithScalarInEveryPrecision) {
   TinyModel t;
   Loaded f;
-  ASSERT_TRUE(f.load(t.cfg, t.f32).ok());
-  std::vector<std::vector<float>> frames = {t.frame};
   std::map<std::string, LayerStats> stats;
-  ASSERT_TRUE(calibrate(f.mf, t.rig, frames, nullptr, &stats).ok());
+  ASSERT_TRUE(load_and_calibrate(t, &f, &stats).ok());
   const kern::KernelSet* sets[4];
   const int n_sets = kern::available_kernels(sets, 4);
   std::vector<float> fp32;  // the scalar set's fp32 tokens
@@ -262,14 +265,12 @@ TEST(QuantModel, EveryKernelSetAgreesWithScalarInEveryPrecision) {
 // must stay well below what quantising costs, per decoder output: the scene and view tokens
 // (the decoder blocks) and the occupancy. (Not the RGB head: there x86-avx512's difference,
 // 1 − cos = 6.1e-4, is above half of the quantisation's, 5.1e-4, with or without the packing;
-// docs/accuracy.md.)
+// docs/testing.md.)
 TEST(QuantModel, FullModeInt8EveryKernelSetAgreesWithScalar) {
   TinyModel t;
   Loaded f;
-  ASSERT_TRUE(f.load(t.cfg, t.f32).ok());
-  std::vector<std::vector<float>> frames = {t.frame};
   std::map<std::string, LayerStats> stats;
-  ASSERT_TRUE(calibrate(f.mf, t.rig, frames, nullptr, &stats).ok());
+  ASSERT_TRUE(load_and_calibrate(t, &f, &stats).ok());
   std::vector<ModelTensor> q;
   QuantSummary sum;
   ASSERT_TRUE(quantize_tensors(t.f32, precision_plan(t.cfg, DType::kI8, {}), stats, CalibMethod::kMse, 99.99, 1, &q,
