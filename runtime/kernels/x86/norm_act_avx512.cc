@@ -77,7 +77,10 @@ void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
     const __m512 vm = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
     for (int64_t i = 0; i < n; i += 16) {
       const __mmask16 k = mask16(n - i);
-      _mm512_mask_storeu_ps(xr + i, k, exp_ps(_mm512_sub_ps(_mm512_mul_ps(_mm512_maskz_loadu_ps(k, xr + i), sc), vm)));
+      // product(): without the barrier GCC contracted x·scale − max into one vfmsub (one
+      // rounding less than the reference), so the row maximum did not give exp(0) = 1 exactly
+      // and a rare probability of the int8 attentions differed from the fused heads'.
+      _mm512_mask_storeu_ps(xr + i, k, exp_ps(_mm512_sub_ps(product(_mm512_maskz_loadu_ps(k, xr + i), sc), vm)));
     }
   }
 }
