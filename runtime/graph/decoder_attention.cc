@@ -114,29 +114,22 @@ void masked_attention_gemm_f32(const kern::KernelSet& ks, const float* q, int64_
 
 namespace {
 struct MaskedS8Scratch {  // the layout of masked_attention_gemm_s8's scratch, 64-byte aligned parts
-  float* s;        // [B][nk]      scores of the allowed runs side by side, then exponentials;
-                   //              also the scalar kernel's scratch for a mixed query tile
-  float* deq_s;    // [nk]         sq · sk of the allowed keys, side by side
+  float* ref;      // the scalar kernel's scratch for a mixed query tile
   float* sk;       // [nk]         key scales
   int32_t* ksum;   // [nk]         Σ_d kq (the u8×s8 kernels' offset correction)
   int8_t* kq;      // [nk][hd]     keys, per-row int8
   int8_t* kg;      // [nk][hd]     a query tile's allowed keys of kq, side by side
   float* skg;      // [nk]         their scales
   int32_t* ksg;    // [nk]         their Σ_d kq
-  int8_t* kg_packed;  // kg in the kernel set's weight layout (KernelSet::pack_weights_s8)
-  int8_t* vg_packed;  // vg likewise
   int8_t* vq;      // [hd][nk]     values transposed, per-channel int8
   int8_t* vg;      // [hd + 1][nk] a query tile's allowed columns of vq; row hd all ones (Σ pq)
   float* deq_v;    // [hd + 1]     value scales, 1 for the ones row
   int32_t* vsum;   // [hd + 1]     row sums of vg
-  float* qs;       // [B]          per-row query scales of a block
-  float* o;        // [B][hd + 1]
-  void* pack;      // linear_pack_bytes(max(nk, hd))
+  void* attn;      // kern::attention_s8_prequantized's scratch
   size_t bytes;
 };
 
-MaskedS8Scratch masked_s8_layout(void* base, int64_t max_q_tile, int64_t nk, int64_t hd) {
-  const int64_t B = max_q_tile < ref::kAttnBlockS8 ? max_q_tile : ref::kAttnBlockS8;
+MaskedS8Scratch masked_s8_layout(void* base, int64_t nk, int64_t hd) {
   size_t at = 0;
   auto take = [&](size_t bytes) {
     const size_t p = at;
@@ -144,35 +137,27 @@ MaskedS8Scratch masked_s8_layout(void* base, int64_t max_q_tile, int64_t nk, int
     return base ? static_cast<uint8_t*>(base) + p : nullptr;  // null base: sizes only
   };
   const size_t f = sizeof(float), n = static_cast<size_t>(nk), h = static_cast<size_t>(hd);
-  const size_t s_bytes = static_cast<size_t>(B) * n * f;
-  const size_t ref_bytes = ref::masked_attention_s8_scratch_floats(nk, hd) * f;
   MaskedS8Scratch l;
-  l.s = reinterpret_cast<float*>(take(s_bytes > ref_bytes ? s_bytes : ref_bytes));
-  l.deq_s = reinterpret_cast<float*>(take(n * f));
+  l.ref = reinterpret_cast<float*>(take(ref::masked_attention_s8_scratch_floats(nk, hd) * f));
   l.sk = reinterpret_cast<float*>(take(n * f));
   l.ksum = reinterpret_cast<int32_t*>(take(n * 4));
   l.kq = reinterpret_cast<int8_t*>(take(n * h));
   l.kg = reinterpret_cast<int8_t*>(take(n * h));
   l.skg = reinterpret_cast<float*>(take(n * f));
   l.ksg = reinterpret_cast<int32_t*>(take(n * 4));
-  l.kg_packed = reinterpret_cast<int8_t*>(take(kern::packed_weights_s8_bytes(hd, nk)));
-  l.vg_packed = reinterpret_cast<int8_t*>(take(kern::packed_weights_s8_bytes(nk, hd + 1)));
   l.vq = reinterpret_cast<int8_t*>(take(h * n));
   l.vg = reinterpret_cast<int8_t*>(take((h + 1) * n));
   l.deq_v = reinterpret_cast<float*>(take((h + 1) * f));
   l.vsum = reinterpret_cast<int32_t*>(take((h + 1) * 4));
-  l.qs = reinterpret_cast<float*>(take(static_cast<size_t>(B) * f));
-  l.o = reinterpret_cast<float*>(take(static_cast<size_t>(B) * (h + 1) * f));
-  l.pack = take(kern::linear_pack_bytes(nk > hd ? nk : hd));
+  l.attn = take(kern::attention_s8_prequantized_scratch_bytes(nk, hd));
   l.bytes = at;
   return l;
 }
 
 // The allowed keys (rows of kq, their scales and sums) and the allowed columns of Vᵀ for one
-// row of the summary, side by side, and a row of ones; on a set with a weight layout of its
-// own both are then packed once for all the query blocks that share the row.
-void gather_allowed(const kern::KernelSet& ks, const MaskedS8Scratch& l, const ref::MaskTiles& t, const uint8_t* row,
-                    int64_t hd, int64_t n) {
+// row of the summary, side by side, and a row of ones: the operands of
+// kern::attention_s8_prequantized for every query tile with that row.
+void gather_allowed(const MaskedS8Scratch& l, const ref::MaskTiles& t, const uint8_t* row, int64_t hd, int64_t n) {
   for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
     std::memcpy(l.kg + col * hd, l.kq + c0 * hd, static_cast<size_t>(nc * hd));
     std::memcpy(l.skg + col, l.sk + c0, static_cast<size_t>(nc) * sizeof(float));
@@ -181,25 +166,11 @@ void gather_allowed(const kern::KernelSet& ks, const MaskedS8Scratch& l, const r
   });
   std::memset(l.vg + hd * n, 1, static_cast<size_t>(n));
   ref::weight_row_sums_s8(l.vg, hd + 1, n, l.vsum);
-  if (!ks.packs_s8_weights) return;
-  ks.pack_weights_s8(l.kg, hd, n, 0, n, l.kg_packed);
-  ks.pack_weights_s8(l.vg, n, hd + 1, 0, hd + 1, l.vg_packed);
-}
-
-// y[m][N] = the int8 Linear of x on weights w [N][K] (packed: their copy in the set's
-// layout, used when the set has one).
-void linear_s8_gathered(const kern::KernelSet& ks, const float* x, int64_t m, int64_t K, int64_t ldx, float in_scale,
-                        const int8_t* w, const int8_t* packed, const float* deq, const int32_t* wsum, int64_t N,
-                        float* y, int64_t ldy, void* pack) {
-  if (ks.packs_s8_weights)
-    return ks.linear_s8_packed(x, m, K, ldx, in_scale, packed, deq, wsum, nullptr, N, y, ldy, kern::Act::kNone,
-                               nullptr, 0.0f, pack);
-  ks.linear_s8(x, m, K, ldx, in_scale, w, deq, wsum, nullptr, N, y, ldy, kern::Act::kNone, nullptr, 0.0f, pack);
 }
 }  // namespace
 
-size_t masked_attention_gemm_s8_scratch_bytes(int64_t max_q_tile, int64_t nk, int64_t hd) {
-  return masked_s8_layout(nullptr, max_q_tile, nk, hd).bytes;
+size_t masked_attention_gemm_s8_scratch_bytes(int64_t, int64_t nk, int64_t hd) {
+  return masked_s8_layout(nullptr, nk, hd).bytes;
 }
 
 void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
@@ -210,45 +181,36 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
     zero_rows(out, ldo, t.q_start[qt_begin], t.q_start[qt_end], hd);
     return;
   }
-  const MaskedS8Scratch l = masked_s8_layout(scratch, largest_tile(t.q_start, t.n_qt), nk, hd);
+  const MaskedS8Scratch l = masked_s8_layout(scratch, nk, hd);
   ks.quantize_rows_s8(k, nk, hd, ldk, l.kq, hd, l.sk);
   ref::weight_row_sums_s8(l.kq, nk, hd, l.ksum);
   // Straight into Vᵀ's int8 (kern::attention_s8_composite transposes to fp32 first; that is
   // T·hd more floats of scratch here).
   ref::quantize_value_channels_s8(v, ldv, nk, hd, l.vq, 1, nk, l.deq_v);
   l.deq_v[hd] = 1.0f;
-  const uint8_t* gathered = nullptr;  // the summary row whose allowed values vg holds
+  const uint8_t* gathered = nullptr;  // the summary row whose allowed keys and values kg, vg hold
   for (int32_t qt = qt_begin; qt < qt_end; ++qt) {
     const int64_t r0 = t.q_start[qt], r1 = t.q_start[qt + 1];
     const uint8_t* row = t.summary + static_cast<int64_t>(qt) * t.n_kt;
     const RowKeys keys = row_keys(t, row);
     const int64_t n = keys.allowed;
     if (keys.mixed) {  // not the decoder's case: the scalar kernel reads the mask
-      ref::masked_attention_s8(q, ldq, k, ldk, v, ldv, hd, scale, t, qt, qt + 1, l.s, out, ldo);
+      ref::masked_attention_s8(q, ldq, k, ldk, v, ldv, hd, scale, t, qt, qt + 1, l.ref, out, ldo);
       continue;
     }
     if (n == 0) {
       zero_rows(out, ldo, r0, r1, hd);
       continue;
     }
-    // Query tiles of one token group have the same row: gather once for all of them.
-    if (!gathered || std::memcmp(gathered, row, static_cast<size_t>(t.n_kt)) != 0) {
-      gather_allowed(ks, l, t, row, hd, n);
+    // Query tiles of one token group have the same row: gather (and let the kernel pack) once.
+    const bool prepare = !gathered || std::memcmp(gathered, row, static_cast<size_t>(t.n_kt)) != 0;
+    if (prepare) {
+      gather_allowed(l, t, row, hd, n);
       gathered = row;
     }
-    for (int64_t b0 = r0; b0 < r1; b0 += ref::kAttnBlockS8) {
-      const int64_t m = r1 - b0 < ref::kAttnBlockS8 ? r1 - b0 : ref::kAttnBlockS8;
-      const float* qb = q + b0 * ldq;
-      const float sq = kern::query_block_scale_s8(ks, qb, ldq, m, hd, l.qs);
-      // S = Q·Kᵀ over the allowed keys, side by side in s [m][n] (one Linear: each output
-      // is the same int32 sum and epilogue as with a call per run).
-      for (int64_t j = 0; j < n; ++j) l.deq_s[j] = sq * l.skg[j];
-      linear_s8_gathered(ks, qb, m, hd, ldq, sq, l.kg, l.kg_packed, l.deq_s, l.ksg, n, l.s, n, l.pack);
-      ks.exp_rows_f32(l.s, m, n, n, scale);
-      linear_s8_gathered(ks, l.s, m, n, n, 1.0f / 127.0f, l.vg, l.vg_packed, l.deq_v, l.vsum, hd + 1, l.o, hd + 1,
-                         l.pack);
-      ref::divide_by_weight_sum(l.o, m, hd, out + b0 * ldo, ldo);
-    }
+    // The query blocks of ref::kAttnBlockS8 count from the tile's start, as the reference's.
+    kern::attention_s8_prequantized(ks, q + r0 * ldq, ldq, r1 - r0, l.kg, l.skg, l.ksg, l.vg, l.deq_v, l.vsum, n, hd,
+                                    scale, prepare, l.attn, out + r0 * ldo, ldo);
   }
 }
 

@@ -148,44 +148,63 @@ void attention_f32(const KernelSet& ks, const float* q, int64_t ldq, const float
 }
 
 namespace {
-struct S8AttnScratch {  // the layout of attention_s8's scratch, 64-byte aligned parts
-  float* s;        // [B][nk]      scores, then exponentials
+// Consecutive 64-byte aligned parts of one buffer (null base: sizes only).
+struct Carve {
+  void* base;
+  size_t at = 0;
+  uint8_t* take(size_t bytes) {
+    const size_t p = at;
+    at += (bytes + 63) / 64 * 64;
+    return base ? static_cast<uint8_t*>(base) + p : nullptr;
+  }
+};
+
+struct S8BlockScratch {  // attention_s8_prequantized_composite's scratch
+  float* s;        // [B][n]       scores, then exponentials
+  float* deq_s;    // [n]          sq · sk
+  float* qs;       // [B]          per-row query scales of the block
+  float* o;        // [B][hd + 1]
+  void* pack;      // linear_pack_bytes(max(n, hd))
+  size_t bytes;
+};
+S8BlockScratch s8_block_layout(void* base, int64_t nk, int64_t hd) {
+  constexpr int64_t B = ref::kAttnBlockS8;
+  Carve c{base};
+  const size_t f = sizeof(float), n = static_cast<size_t>(nk), h = static_cast<size_t>(hd);
+  S8BlockScratch l;
+  l.s = reinterpret_cast<float*>(c.take(B * n * f));
+  l.deq_s = reinterpret_cast<float*>(c.take(n * f));
+  l.qs = reinterpret_cast<float*>(c.take(B * f));
+  l.o = reinterpret_cast<float*>(c.take(B * (h + 1) * f));
+  l.pack = c.take(linear_pack_bytes(nk > hd ? nk : hd));
+  l.bytes = c.at + 64;
+  return l;
+}
+
+struct S8AttnScratch {  // attention_s8_composite's: the head's quantised operands, then a block's
   float* vt;       // [hd][nk]     values transposed
   int8_t* kq;      // [nk][hd]     keys, per-row int8
   int8_t* vq;      // [hd + 1][nk] values transposed, per-channel int8; row hd all ones (Σ pq)
   float* sk;       // [nk]         key scales
-  float* deq_s;    // [nk]         sq · sk
   int32_t* ksum;   // [nk]         Σ_d kq (the u8×s8 kernels' offset correction)
   float* deq_v;    // [hd + 1]     value scales, 1 for the ones row
   int32_t* vsum;   // [hd + 1]
-  float* qs;       // [B]          per-row query scales of a block
-  float* o;        // [B][hd + 1]
-  void* pack;      // linear_pack_bytes(max(nk, hd))
+  void* block;     // s8_block_layout(nk, hd)
   size_t bytes;
 };
 S8AttnScratch s8_attn_layout(void* base, int64_t nk, int64_t hd) {
-  constexpr int64_t B = ref::kAttnBlockS8;
-  size_t at = 0;
-  auto take = [&](size_t bytes) {
-    const size_t p = at;
-    at += (bytes + 63) / 64 * 64;
-    return base ? static_cast<uint8_t*>(base) + p : nullptr;  // null base: sizes only
-  };
+  Carve c{base};
   const size_t f = sizeof(float), n = static_cast<size_t>(nk), h = static_cast<size_t>(hd);
   S8AttnScratch l;
-  l.s = reinterpret_cast<float*>(take(B * n * f));
-  l.vt = reinterpret_cast<float*>(take(h * n * f));
-  l.kq = reinterpret_cast<int8_t*>(take(n * h));
-  l.vq = reinterpret_cast<int8_t*>(take((h + 1) * n));
-  l.sk = reinterpret_cast<float*>(take(n * f));
-  l.deq_s = reinterpret_cast<float*>(take(n * f));
-  l.ksum = reinterpret_cast<int32_t*>(take(n * 4));
-  l.deq_v = reinterpret_cast<float*>(take((h + 1) * f));
-  l.vsum = reinterpret_cast<int32_t*>(take((h + 1) * 4));
-  l.qs = reinterpret_cast<float*>(take(B * f));
-  l.o = reinterpret_cast<float*>(take(B * (h + 1) * f));
-  l.pack = take(linear_pack_bytes(nk > hd ? nk : hd));
-  l.bytes = at + 64;
+  l.vt = reinterpret_cast<float*>(c.take(h * n * f));
+  l.kq = reinterpret_cast<int8_t*>(c.take(n * h));
+  l.vq = reinterpret_cast<int8_t*>(c.take((h + 1) * n));
+  l.sk = reinterpret_cast<float*>(c.take(n * f));
+  l.ksum = reinterpret_cast<int32_t*>(c.take(n * 4));
+  l.deq_v = reinterpret_cast<float*>(c.take((h + 1) * f));
+  l.vsum = reinterpret_cast<int32_t*>(c.take((h + 1) * 4));
+  l.block = c.take(s8_block_layout(nullptr, nk, hd).bytes);
+  l.bytes = c.at + 64;
   return l;
 }
 }  // namespace
@@ -193,6 +212,13 @@ S8AttnScratch s8_attn_layout(void* base, int64_t nk, int64_t hd) {
 void pack_weights_s8_rows(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed) {
   if (n1 > N) n1 = N;
   if (n1 > n0) std::memcpy(packed + n0 * K, w + n0 * K, static_cast<size_t>((n1 - n0) * K));
+}
+
+// The larger of the composite's and the fused kernel's.
+size_t attention_s8_prequantized_scratch_bytes(int64_t nk, int64_t hd) {
+  const size_t composite = s8_block_layout(nullptr, nk, hd).bytes;
+  const size_t fused = fused_s8_layout(nullptr, nk, hd, ref::kAttnBlockS8, kFusedS8TileRows).bytes;
+  return composite > fused ? composite : fused;
 }
 
 // The larger of the composite's and the fused kernel's.
@@ -229,7 +255,6 @@ void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, co
       for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
     return;
   }
-  constexpr int64_t B = ref::kAttnBlockS8;
   const S8AttnScratch l = s8_attn_layout(scratch, nk, hd);
   ks.quantize_rows_s8(k, nk, hd, ldk, l.kq, hd, l.sk);
   ref::weight_row_sums_s8(l.kq, nk, hd, l.ksum);
@@ -239,15 +264,33 @@ void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, co
   for (int64_t j = 0; j < nk; ++j) l.vq[hd * nk + j] = 1;
   l.deq_v[hd] = 1.0f;
   ref::weight_row_sums_s8(l.vq, hd + 1, nk, l.vsum);
+  attention_s8_prequantized_composite(ks, q, ldq, nq, l.kq, l.sk, l.ksum, l.vq, l.deq_v, l.vsum, nk, hd, scale, true,
+                                      l.block, out, ldo);
+}
+
+// Per block of queries: both products as int8 Linears over the operands as given.
+void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq,
+                                         const int8_t* kq, const float* sk, const int32_t* ksum, const int8_t* vt,
+                                         const float* sv, const int32_t* vsum, int64_t n, int64_t hd, float scale,
+                                         bool, void* scratch, float* out, int64_t ldo) {
+  if (n == 0) {
+    for (int64_t r = 0; r < nq; ++r)
+      for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
+    return;
+  }
+  constexpr int64_t B = ref::kAttnBlockS8;
+  // Aligned up (the layout's bytes leave room): the Linears' pack scratch must be.
+  void* base = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
+  const S8BlockScratch l = s8_block_layout(base, n, hd);
   for (int64_t b0 = 0; b0 < nq; b0 += B) {
     const int64_t m = nq - b0 < B ? nq - b0 : B;
     const float* qb = q + b0 * ldq;
     const float sq = query_block_scale_s8(ks, qb, ldq, m, hd, l.qs);
-    for (int64_t j = 0; j < nk; ++j) l.deq_s[j] = sq * l.sk[j];
-    ks.linear_s8(qb, m, hd, ldq, sq, l.kq, l.deq_s, l.ksum, nullptr, nk, l.s, nk, Act::kNone, nullptr, 0.0f, l.pack);
-    ks.exp_rows_f32(l.s, m, nk, nk, scale);
-    ks.linear_s8(l.s, m, nk, nk, 1.0f / 127.0f, l.vq, l.deq_v, l.vsum, nullptr, hd + 1, l.o, hd + 1, Act::kNone,
-                 nullptr, 0.0f, l.pack);
+    for (int64_t j = 0; j < n; ++j) l.deq_s[j] = sq * sk[j];
+    ks.linear_s8(qb, m, hd, ldq, sq, kq, l.deq_s, ksum, nullptr, n, l.s, n, Act::kNone, nullptr, 0.0f, l.pack);
+    ks.exp_rows_f32(l.s, m, n, n, scale);
+    ks.linear_s8(l.s, m, n, n, 1.0f / 127.0f, vt, sv, vsum, nullptr, hd + 1, l.o, hd + 1, Act::kNone, nullptr, 0.0f,
+                 l.pack);
     ref::divide_by_weight_sum(l.o, m, hd, out + b0 * ldo, ldo);
   }
 }

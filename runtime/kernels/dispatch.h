@@ -110,6 +110,19 @@ struct KernelSet {
   void (*attention_s8)(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                        int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                        int64_t ldo);
+  // int8 attention of nq queries over operands quantised beforehand (the decoder's masked
+  // attention: a query tile's allowed keys side by side; call it as
+  // kern::attention_s8_prequantized below): keys kq [n][hd] (per-row int8, scales sk, row sums
+  // ksum), values vt [hd + 1][n] (per-channel int8 over all of the head's keys, scales sv; row
+  // hd all ones with sv[hd] = 1, its sums vsum [hd + 1]); queries per block of
+  // ref::kAttnBlockS8 from q. The arithmetic of ref::masked_attention_s8 for those keys.
+  // `prepare`: the operands differ from the last call's on this scratch (false: the same
+  // operands, which a set may keep packed in the scratch). attention_s8_prequantized_composite,
+  // or a fused kernel (x86-avx512). scratch: attention_s8_prequantized_scratch_bytes(n, hd).
+  void (*attention_s8_prequantized)(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, const int8_t* kq,
+                                    const float* sk, const int32_t* ksum, const int8_t* vt, const float* sv,
+                                    const int32_t* vsum, int64_t n, int64_t hd, float scale, bool prepare,
+                                    void* scratch, float* out, int64_t ldo);
   // Camera frame → model input, output rows [v0, v1) of a plan (ref::preprocess_rows,
   // runtime/kernels/ref/preprocess.h).
   void (*preprocess_rows)(const PreprocessPlan& plan, const ImageRef& image, float* out, uint32_t v0, uint32_t v1);
@@ -163,6 +176,21 @@ void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float*
 void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
                             const float* v, int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale,
                             void* scratch, float* out, int64_t ldo);
+
+// One block loop of int8 attention over quantised operands (KernelSet::attention_s8_prequantized)
+// on ks, and the composite the sets without a fused head use: both products through
+// ks.linear_s8 with the operands as weights, the exponentials through ks.exp_rows_f32.
+size_t attention_s8_prequantized_scratch_bytes(int64_t n, int64_t hd);
+inline void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, const int8_t* kq,
+                                      const float* sk, const int32_t* ksum, const int8_t* vt, const float* sv,
+                                      const int32_t* vsum, int64_t n, int64_t hd, float scale, bool prepare,
+                                      void* scratch, float* out, int64_t ldo) {
+  ks.attention_s8_prequantized(ks, q, ldq, nq, kq, sk, ksum, vt, sv, vsum, n, hd, scale, prepare, scratch, out, ldo);
+}
+void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq,
+                                         const int8_t* kq, const float* sk, const int32_t* ksum, const int8_t* vt,
+                                         const float* sv, const int32_t* vsum, int64_t n, int64_t hd, float scale,
+                                         bool prepare, void* scratch, float* out, int64_t ldo);
 
 // The per-ISA tables, each defined in its table file above; the ones a target does not
 // build return null (runtime/kernels/dispatch.cc).

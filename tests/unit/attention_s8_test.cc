@@ -177,5 +177,79 @@ TEST(AttentionS8Fused, NoKeysOrNoChannelsGiveZeros) {
   }
 }
 
+// --- Over operands quantised beforehand (KernelSet::attention_s8_prequantized: the decoder's
+// masked attention) ----------------------------------------------------------------------------
+
+std::vector<const kern::KernelSet*> fused_prequantized_sets() {
+  const kern::KernelSet* all[kern::kMaxKernelSets];
+  const int n = kern::available_kernels(all, kern::kMaxKernelSets);
+  std::vector<const kern::KernelSet*> out;
+  for (int i = 0; i < n; ++i)
+    if (all[i]->attention_s8_prequantized != kern::attention_s8_prequantized_composite) out.push_back(all[i]);
+  return out;
+}
+
+// Keys per row and values per channel quantised as the decoder does (ref::quantize_rows_s8,
+// ref::quantize_value_channels_s8 into Vᵀ), the ones row under the values.
+struct Quantized {
+  int64_t n, hd;
+  std::vector<int8_t> kq, vt;
+  std::vector<float> sk, sv;
+  std::vector<int32_t> ksum, vsum;
+};
+Quantized quantize_head(const Head& h) {
+  const int64_t n = h.nk, hd = h.hd;
+  Quantized z{n, hd, std::vector<int8_t>(n * hd), std::vector<int8_t>((hd + 1) * n), std::vector<float>(n),
+              std::vector<float>(hd + 1), std::vector<int32_t>(n), std::vector<int32_t>(hd + 1)};
+  ref::quantize_rows_s8(h.k(), n, hd, h.ld, z.kq.data(), hd, z.sk.data());
+  ref::weight_row_sums_s8(z.kq.data(), n, hd, z.ksum.data());
+  ref::quantize_value_channels_s8(h.v(), h.ld, n, hd, z.vt.data(), 1, n, z.sv.data());
+  for (int64_t j = 0; j < n; ++j) z.vt[hd * n + j] = 1;
+  z.sv[hd] = 1.0f;
+  ref::weight_row_sums_s8(z.vt.data(), hd + 1, n, z.vsum.data());
+  return z;
+}
+
+// Two calls on one scratch (garbage-filled, one byte off its alignment, fenced): the second
+// with prepare = false and other queries, as the decoder's tiles of one token group.
+std::vector<float> run_prequantized(const kern::KernelSet& ks, bool composite, const Head& h, const Quantized& z,
+                                    const Head& h2, float scale) {
+  const int64_t ldo = h.hd + 3;
+  std::vector<float> out(static_cast<size_t>((h.nq + h2.nq) * ldo), 7.0f);
+  const size_t bytes = kern::attention_s8_prequantized_scratch_bytes(z.n, z.hd);
+  AlignedBuffer scratch(bytes + 1 + 256);
+  uint8_t* s = static_cast<uint8_t*>(scratch.p) + 1;
+  std::memset(s, 0xa5, bytes + 256);
+  auto fn = composite ? kern::attention_s8_prequantized_composite : ks.attention_s8_prequantized;
+  fn(ks, h.q(), h.ld, h.nq, z.kq.data(), z.sk.data(), z.ksum.data(), z.vt.data(), z.sv.data(), z.vsum.data(), z.n,
+     z.hd, scale, true, s, out.data(), ldo);
+  fn(ks, h2.q(), h2.ld, h2.nq, z.kq.data(), z.sk.data(), z.ksum.data(), z.vt.data(), z.sv.data(), z.vsum.data(), z.n,
+     z.hd, scale, false, s, out.data() + h.nq * ldo, ldo);
+  for (size_t i = 0; i < 256; ++i) EXPECT_EQ(s[bytes + i], 0xa5) << "scratch written past its size, byte " << i;
+  for (int64_t i = 0; i < h.nq + h2.nq; ++i)
+    for (int64_t d = h.hd; d < ldo; ++d) EXPECT_EQ(out[i * ldo + d], 7.0f) << "wrote past hd";
+  return out;
+}
+
+TEST(AttentionS8Prequantized, FusedEqualsTheCompositeOnEveryTail) {
+  const auto sets = fused_prequantized_sets();
+  if (sets.empty()) GTEST_SKIP() << "no fused int8 attention over quantised operands in this build / on this CPU";
+  SplitMix64 r{71};
+  int shapes = 0;
+  for (const kern::KernelSet* ks : sets)
+    for (int64_t n : {1, 2, 3, 4, 5, 15, 16, 17, 33, 64, 65, 130, 517, 1030, 2049})
+      for (int64_t hd : {1, 3, 4, 16, 17, 32, 64})
+        for (int64_t nq : {1, 6, 7, 64, 65}) {
+          const Head h = make_head(&r, nq, n, hd), h2 = make_head(&r, nq + 1, n, hd);
+          const Quantized z = quantize_head(h);
+          const std::vector<float> a = run_prequantized(*ks, true, h, z, h2, 0.17f);
+          const std::vector<float> b = run_prequantized(*ks, false, h, z, h2, 0.17f);
+          ASSERT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(float)))
+              << ks->name << " n " << n << " hd " << hd << " nq " << nq;
+          ++shapes;
+        }
+  std::printf("[ s8 prequantized ] %d shapes bit-exact\n", shapes);
+}
+
 }  // namespace
 }  // namespace dtrt

@@ -81,6 +81,7 @@ constexpr KernelSet arm_set(const char* name, uint32_t needs, decltype(KernelSet
       .exp_rows_f32 = neon::exp_rows_f32,
       .quantize_rows_s8 = neon::quantize_rows_s8,
       .attention_s8 = attention_s8_composite,
+      .attention_s8_prequantized = attention_s8_prequantized_composite,
       .preprocess_rows = neon::preprocess_rows,
   };
 }

@@ -48,6 +48,7 @@ const KernelSet kScalar = {
     .exp_rows_f32 = ref::exp_rows_f32,
     .quantize_rows_s8 = ref::quantize_rows_s8,
     .attention_s8 = attention_s8_composite,
+    .attention_s8_prequantized = attention_s8_prequantized_composite,
     .preprocess_rows = ref::preprocess_rows,
 };
 

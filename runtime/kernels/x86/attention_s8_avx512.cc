@@ -177,8 +177,19 @@ ValuesFn values_fn(int mr, int nv) {
 
 // --- Per head: the packed keys and values -----------------------------------------------
 
+// −128·Σ_d kq per key from the packed panels (a dot product with a vector of ones).
+void key_sums(const FusedS8Layout& l) {
+  const int64_t G = l.hd4 / 4;
+  const __m512i ones = _mm512_set1_epi8(1);
+  for (int64_t p = 0; p < l.nk16 / 16; ++p) {
+    __m512i sum = _mm512_setzero_si512();
+    for (int64_t g = 0; g < G; ++g) sum = _mm512_dpbusd_epi32(sum, ones, _mm512_load_si512(l.kp + (p * G + g) * 64));
+    _mm512_store_si512(l.neg_ksum128 + 16 * p, _mm512_sub_epi32(_mm512_setzero_si512(), _mm512_slli_epi32(sum, 7)));
+  }
+}
+
 // Keys per row (quantize_rows_s8), each row's 4-byte groups scattered into its panel;
-// then 128·Σ_d kq per key from the packed panels (a dot product with a vector of ones).
+// then their sums (key_sums).
 void pack_keys(const float* k, int64_t ldk, int64_t nk, int64_t hd, const FusedS8Layout& l) {
   const int64_t G = l.hd4 / 4;
   // The last panel's keys past nk stay as the scratch holds them: their score lanes are
@@ -189,12 +200,7 @@ void pack_keys(const float* k, int64_t ldk, int64_t nk, int64_t hd, const FusedS
     int8_t* dst = l.kp + (j / 16) * G * 64 + (j % 16) * 4;
     for (int64_t g = 0; g < G; ++g) std::memcpy(dst + g * 64, l.krow + 4 * g, 4);
   }
-  const __m512i ones = _mm512_set1_epi8(1);
-  for (int64_t p = 0; p < l.nk16 / 16; ++p) {
-    __m512i sum = _mm512_setzero_si512();
-    for (int64_t g = 0; g < G; ++g) sum = _mm512_dpbusd_epi32(sum, ones, _mm512_load_si512(l.kp + (p * G + g) * 64));
-    _mm512_store_si512(l.neg_ksum128 + 16 * p, _mm512_sub_epi32(_mm512_setzero_si512(), _mm512_slli_epi32(sum, 7)));
-  }
+  key_sums(l);
 }
 
 // Four keys' int8 of 16 channels (one __m128i per key) as [16 channels][4 keys].
@@ -226,6 +232,57 @@ void pack_values(const float* v, int64_t ldv, int64_t nk, int64_t hd, const Fuse
     };
     for (int64_t j = 0; j < nk; j += 4)
       store_interleaved(row(j), row(j + 1), row(j + 2), row(j + 3), l.vp + (j / 4 * l.hd16 + d0) * 4);
+  }
+}
+
+// Keys quantised beforehand (kq [n][hd], scales sk) into the panels of pack_keys. With hd a
+// multiple of 4, a panel's 16 keys × one 4-byte group are one masked gather (keys past n: 0);
+// otherwise row by row through krow, which pads each row with zeros to hd4.
+void pack_quantized_keys(const int8_t* kq, const float* sk, int64_t n, int64_t hd, const FusedS8Layout& l) {
+  const int64_t G = l.hd4 / 4;
+  std::memcpy(l.sk, sk, static_cast<size_t>(n) * sizeof(float));
+  for (int64_t j = n; j < l.nk16; ++j) l.sk[j] = 0.0f;
+  if (hd % 4 == 0) {
+    const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    const __m512i rows = _mm512_mullo_epi32(lane, _mm512_set1_epi32(static_cast<int32_t>(hd)));
+    for (int64_t p = 0; p < l.nk16 / 16; ++p) {
+      const __mmask16 live = mask16(n - 16 * p);
+      const int8_t* base = kq + 16 * p * hd;
+      for (int64_t g = 0; g < G; ++g)
+        _mm512_store_si512(l.kp + (p * G + g) * 64,
+                           _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), live, rows, base + 4 * g, 1));
+    }
+  } else {
+    std::memset(l.kp, 0, static_cast<size_t>(l.nk16 * l.hd4));
+    std::memset(l.krow, 0, static_cast<size_t>(l.hd4));
+    for (int64_t j = 0; j < n; ++j) {
+      std::memcpy(l.krow, kq + j * hd, static_cast<size_t>(hd));
+      int8_t* dst = l.kp + (j / 16) * G * 64 + (j % 16) * 4;
+      for (int64_t g = 0; g < G; ++g) std::memcpy(dst + g * 64, l.krow + 4 * g, 4);
+    }
+  }
+  key_sums(l);
+}
+
+// Values quantised beforehand (vt [hd + 1][n], channel-major; scales sv) into the layout of
+// pack_values, [n4/4][hd16][4 keys]: 16 channels × 4 keys are one masked gather of 4-byte
+// groups (channels past hd: 0; bytes of keys past n masked to 0, as pack_values leaves them,
+// although their probabilities are 0 too). The reads stay inside vt: the last group of
+// channel hd − 1 ends in row hd, the ones row.
+void pack_quantized_values(const int8_t* vt, const float* sv, int64_t n, int64_t hd, const FusedS8Layout& l) {
+  for (int64_t d = 0; d < l.hd16; ++d) l.sv[d] = d < hd ? sv[d] : 0.0f;
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512i rows = _mm512_mullo_epi32(lane, _mm512_set1_epi32(static_cast<int32_t>(n)));
+  const int64_t tail = n % 4;  // keys in the last, partial group
+  const __m512i tail_bytes = _mm512_set1_epi32(tail == 0 ? -1 : static_cast<int32_t>((1u << (8 * tail)) - 1));
+  for (int64_t d0 = 0; d0 < l.hd16; d0 += 16) {
+    const __mmask16 md = mask16(hd - d0);
+    const int8_t* base = vt + d0 * n;
+    for (int64_t j = 0; j < l.nk4; j += 4) {
+      __m512i g = _mm512_mask_i32gather_epi32(_mm512_setzero_si512(), md, rows, base + j, 1);
+      if (j + 4 > n) g = _mm512_and_si512(g, tail_bytes);
+      _mm512_store_si512(l.vp + (j / 4 * l.hd16 + d0) * 4, g);
+    }
   }
 }
 
@@ -261,6 +318,23 @@ int32_t probabilities_row(const float* s, int64_t nk, int64_t nk4, float mx, uin
   return _mm512_reduce_add_epi32(sum);
 }
 
+void query_tile(const Tile& t, const uint8_t* qu, int mr, float* out, int64_t ldo);
+
+// Every block of queries over the packed keys and values of l.
+void run_queries(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, int64_t nk, int64_t hd, float scale,
+                 const FusedS8Layout& l, float* out, int64_t ldo) {
+  __m512 row_max[kMR];
+  const Tile t{&l, nk, hd, scale, row_max};
+  for (int64_t b0 = 0; b0 < nq; b0 += kBlock) {
+    const int64_t m = nq - b0 < kBlock ? nq - b0 : kBlock;
+    quantize_block(ks, q + b0 * ldq, ldq, m, hd, l);
+    for (int64_t r0 = 0; r0 < m; r0 += kMR) {
+      const int mr = static_cast<int>(m - r0 < kMR ? m - r0 : kMR);
+      query_tile(t, l.qu + r0 * l.hd4, mr, out + (b0 + r0) * ldo, ldo);
+    }
+  }
+}
+
 void query_tile(const Tile& t, const uint8_t* qu, int mr, float* out, int64_t ldo) {
   const FusedS8Layout& l = *t.l;
   for (int r = 0; r < mr; ++r) t.row_max[r] = _mm512_set1_ps(-INFINITY);
@@ -293,16 +367,27 @@ void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float*
   const FusedS8Layout l = fused_s8_layout(base, nk, hd, kBlock, kMR);
   pack_keys(k, ldk, nk, hd, l);
   pack_values(v, ldv, nk, hd, l);
-  __m512 row_max[kMR];
-  const Tile t{&l, nk, hd, scale, row_max};
-  for (int64_t b0 = 0; b0 < nq; b0 += kBlock) {
-    const int64_t m = nq - b0 < kBlock ? nq - b0 : kBlock;
-    quantize_block(ks, q + b0 * ldq, ldq, m, hd, l);
-    for (int64_t r0 = 0; r0 < m; r0 += kMR) {
-      const int mr = static_cast<int>(m - r0 < kMR ? m - r0 : kMR);
-      query_tile(t, l.qu + r0 * l.hd4, mr, out + (b0 + r0) * ldo, ldo);
-    }
+  run_queries(ks, q, ldq, nq, nk, hd, scale, l, out, ldo);
+}
+
+// The same head over keys and values quantised by the caller (the decoder's masked
+// attention): only their packing differs; bit-exact with attention_s8_prequantized_composite.
+void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, const int8_t* kq,
+                               const float* sk, const int32_t*, const int8_t* vt, const float* sv, const int32_t*,
+                               int64_t n, int64_t hd, float scale, bool prepare, void* scratch, float* out,
+                               int64_t ldo) {
+  if (n == 0 || hd == 0) {
+    for (int64_t r = 0; r < nq; ++r)
+      for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
+    return;
   }
+  void* base = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
+  const FusedS8Layout l = fused_s8_layout(base, n, hd, kBlock, kMR);
+  if (prepare) {
+    pack_quantized_keys(kq, sk, n, hd, l);
+    pack_quantized_values(vt, sv, n, hd, l);
+  }
+  run_queries(ks, q, ldq, nq, n, hd, scale, l, out, ldo);
 }
 
 }  // namespace avx512

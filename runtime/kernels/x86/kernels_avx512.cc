@@ -28,6 +28,7 @@ const KernelSet kAvx512 = {
     .exp_rows_f32 = avx512::exp_rows_f32,
     .quantize_rows_s8 = avx512::quantize_rows_s8,
     .attention_s8 = avx512::attention_s8,
+    .attention_s8_prequantized = avx512::attention_s8_prequantized,
     .preprocess_rows = avx2::preprocess_rows,
 };
 }  // namespace

@@ -41,6 +41,12 @@ void linear_s8_packed(const float* x, int64_t M, int64_t K, int64_t ldx, float i
 void layerscale_add_f32(const float* x, const float* t, const float* gamma, int64_t rows, int64_t C, float* y);
 void rope_rotate_half_f32(float* x, int64_t rows, int64_t ldx, int64_t heads, int64_t hd, const float* cos_t,
                           const float* sin_t, int64_t ldcs);
+// The fused int8 attention head over operands quantised beforehand (attention_s8_avx512.cc;
+// KernelSet::attention_s8_prequantized).
+void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, const int8_t* kq,
+                               const float* sk, const int32_t* ksum, const int8_t* vt, const float* sv,
+                               const int32_t* vsum, int64_t n, int64_t hd, float scale, bool prepare, void* scratch,
+                               float* out, int64_t ldo);
 // The fused int8 attention head (attention_s8_avx512.cc; ref::attention_head_s8's semantics).
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
