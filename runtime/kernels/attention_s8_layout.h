@@ -34,7 +34,10 @@ struct FusedS8Layout {
 };
 
 // base null: sizes only. block = ref::kAttnBlockS8, mr = the kernel's rows per tile (kFusedS8TileRows).
-inline FusedS8Layout fused_s8_layout(void* base, int64_t nk, int64_t hd, int64_t block, int64_t mr) {
+// static: each object has its own copy. An inline function would be a weak symbol, and the
+// linker could then give the baseline callers the copy built with AVX-512 flags
+// (tests/lib/check_isa_objects.sh).
+static inline FusedS8Layout fused_s8_layout(void* base, int64_t nk, int64_t hd, int64_t block, int64_t mr) {
   FusedS8Layout l;
   l.nk4 = (nk + 3) / 4 * 4;
   l.nk16 = (nk + 15) / 16 * 16;
