@@ -192,11 +192,11 @@ void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, in
                                          const float* sv, const int32_t* vsum, int64_t n, int64_t hd, float scale,
                                          bool prepare, void* scratch, float* out, int64_t ldo);
 
-// The per-ISA tables, each defined in its table file above; the ones a target does not
-// build return null (runtime/kernels/dispatch.cc).
 // pack_weights_s8 of the sets whose int8 weights stay in the file's layout: copies the rows.
 void pack_weights_s8_rows(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed);
 
+// The per-ISA tables, each defined in its table file above; the ones a target does not
+// build return null (runtime/kernels/dispatch.cc).
 const KernelSet* scalar_kernels();
 const KernelSet* avx2_kernels();
 const KernelSet* avx512_kernels();
