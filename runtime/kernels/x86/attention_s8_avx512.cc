@@ -188,17 +188,22 @@ void key_sums(const FusedS8Layout& l) {
   }
 }
 
+// Key j's int8 row, as krow holds it (hd4 bytes, 0 past hd), as its 4-byte groups in its panel.
+void scatter_key_row(int64_t j, const FusedS8Layout& l) {
+  const int64_t G = l.hd4 / 4;
+  int8_t* dst = l.kp + (j / 16) * G * 64 + (j % 16) * 4;
+  for (int64_t g = 0; g < G; ++g) std::memcpy(dst + g * 64, l.krow + 4 * g, 4);
+}
+
 // Keys per row (quantize_rows_s8), each row's 4-byte groups scattered into its panel;
 // then their sums (key_sums).
 void pack_keys(const float* k, int64_t ldk, int64_t nk, int64_t hd, const FusedS8Layout& l) {
-  const int64_t G = l.hd4 / 4;
   // The last panel's keys past nk stay as the scratch holds them: their score lanes are
   // masked out of the row maximum and their probabilities are 0.
   std::memset(l.krow, 0, static_cast<size_t>(l.hd4));  // d past hd: 0 (the u8 queries there are 128)
   for (int64_t j = 0; j < nk; ++j) {
     quantize_rows_s8(k + j * ldk, 1, hd, ldk, reinterpret_cast<int8_t*>(l.krow), l.hd4, l.sk + j);
-    int8_t* dst = l.kp + (j / 16) * G * 64 + (j % 16) * 4;
-    for (int64_t g = 0; g < G; ++g) std::memcpy(dst + g * 64, l.krow + 4 * g, 4);
+    scatter_key_row(j, l);
   }
   key_sums(l);
 }
@@ -257,8 +262,7 @@ void pack_quantized_keys(const int8_t* kq, const float* sk, int64_t n, int64_t h
     std::memset(l.krow, 0, static_cast<size_t>(l.hd4));
     for (int64_t j = 0; j < n; ++j) {
       std::memcpy(l.krow, kq + j * hd, static_cast<size_t>(hd));
-      int8_t* dst = l.kp + (j / 16) * G * 64 + (j % 16) * 4;
-      for (int64_t g = 0; g < G; ++g) std::memcpy(dst + g * 64, l.krow + 4 * g, 4);
+      scatter_key_row(j, l);
     }
   }
   key_sums(l);
@@ -353,18 +357,27 @@ void query_tile(const Tile& t, const uint8_t* qu, int mr, float* out, int64_t ld
   }
 }
 
+// With no keys or no channels every output is 0 (as the composite); true when so.
+bool no_keys_zeros(int64_t nq, int64_t nk, int64_t hd, float* out, int64_t ldo) {
+  if (nk != 0 && hd != 0) return false;
+  for (int64_t r = 0; r < nq; ++r)
+    for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
+  return true;
+}
+
+// The head's layout on the scratch, its start aligned up to 64 bytes (the size leaves room).
+FusedS8Layout layout_on(void* scratch, int64_t nk, int64_t hd) {
+  void* base = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
+  return fused_s8_layout(base, nk, hd, kBlock, kMR);
+}
+
 }  // namespace
 
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                   int64_t ldo) {
-  if (nk == 0 || hd == 0) {
-    for (int64_t r = 0; r < nq; ++r)
-      for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
-    return;
-  }
-  void* base = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
-  const FusedS8Layout l = fused_s8_layout(base, nk, hd, kBlock, kMR);
+  if (no_keys_zeros(nq, nk, hd, out, ldo)) return;
+  const FusedS8Layout l = layout_on(scratch, nk, hd);
   pack_keys(k, ldk, nk, hd, l);
   pack_values(v, ldv, nk, hd, l);
   run_queries(ks, q, ldq, nq, nk, hd, scale, l, out, ldo);
@@ -376,13 +389,8 @@ void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq,
                                const float* sk, const int32_t*, const int8_t* vt, const float* sv, const int32_t*,
                                int64_t n, int64_t hd, float scale, bool prepare, void* scratch, float* out,
                                int64_t ldo) {
-  if (n == 0 || hd == 0) {
-    for (int64_t r = 0; r < nq; ++r)
-      for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
-    return;
-  }
-  void* base = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
-  const FusedS8Layout l = fused_s8_layout(base, n, hd, kBlock, kMR);
+  if (no_keys_zeros(nq, n, hd, out, ldo)) return;
+  const FusedS8Layout l = layout_on(scratch, n, hd);
   if (prepare) {
     pack_quantized_keys(kq, sk, n, hd, l);
     pack_quantized_values(vt, sv, n, hd, l);
