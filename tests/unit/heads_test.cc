@@ -56,10 +56,11 @@ TEST(Heads, DepthwiseConvOnABandEqualsTheWholeMap) {
 
 // The depthwise conv on every kernel set this CPU runs (x86-avx512: a vector kernel) is
 // the reference bit for bit: random maps with channel counts around the vector width and
-// the 64-channel block, one-pixel-wide and one-row maps, bands whose rows start inside a
-// taller map, no bias, an empty row range, and maps and outputs at odd float offsets
-// (misaligned), with NaN in the output beforehand (every element must be written) and
-// NaN/Inf in the input (propagated the same way).
+// the 64-channel block, one-pixel-wide and one-row maps, rows wide enough for runs of four
+// inner pixels (with every remainder), bands whose rows start inside a taller map, no bias,
+// an empty row range, and maps and outputs at odd float offsets (misaligned), with NaN in
+// the output beforehand (every element must be written) and NaN/Inf in the input
+// (propagated the same way).
 // Every kernel set's output, run(ks, out) writing n floats at `misalign` floats into a buffer,
 // against the reference's want (same offset), bit for bit; one NaN past the n floats must stay
 // (nothing written past the output; it also keeps the pointer non-null for memcmp when n = 0).
@@ -86,7 +87,10 @@ TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
   const Case cases[] = {{5, 7, 1, 0, 5, 0, true},     {4, 3, 15, 0, 4, 0, true},   {6, 5, 16, 1, 5, 0, true},
                         {3, 9, 17, 0, 3, 0, false},   {7, 4, 63, 2, 6, 1, true},   {2, 6, 64, 0, 2, 0, true},
                         {5, 5, 65, 0, 5, 0, true},    {1, 11, 130, 0, 1, 0, true}, {9, 1, 33, 0, 9, 0, true},
-                        {8, 6, 128, 3, 7, 2, true},   {4, 4, 20, 2, 2, 0, true},   {1, 1, 48, 0, 1, 0, false}};
+                        {8, 6, 128, 3, 7, 2, true},   {4, 4, 20, 2, 2, 0, true},   {1, 1, 48, 0, 1, 0, false},
+                        // rows wide enough for runs of whole inner pixels, with every remainder
+                        {4, 37, 16, 0, 4, 0, true},   {3, 23, 32, 1, 3, 0, true},  {2, 10, 16, 0, 2, 0, true},
+                        {5, 11, 48, 0, 5, 1, false},  {3, 12, 8, 0, 3, 0, true},   {2, 2, 16, 0, 2, 0, true}};
   uint64_t seed = 40;
   for (const Case& k : cases) {
     const int64_t band_rows = k.H - k.row0;  // the band holds rows [row0, H)

@@ -2,6 +2,7 @@
 // calls them through heads::depthwise_conv3x3_rows (runtime/graph/heads.cc) when the
 // active set is x86-avx512, and tests/unit/heads_test.cc requires bit-identical results.
 //   depthwise3x3_rows_f32  the deblocking's depthwise 3×3 conv: 16 channels per vector,
+//                          four pixels of a row at a time (independent sums), with
 //                          the same operations in the same order as the reference (bias,
 //                          then per tap in (dy, dx) order a multiply and a separate add,
 //                          skipped where the tap is outside the map), so it is exact.
@@ -18,53 +19,89 @@ namespace kern {
 namespace avx512 {
 
 namespace {
-constexpr int64_t kBlockVecs = 4;  // channels per block: 4 vectors, whose 9 taps' weights stay in L1
-constexpr int64_t kBlock = 16 * kBlockVecs;
+// One 16-channel slab of the weights (by tap, from PyTorch's [C][1][3][3]) and the bias;
+// m masks the channels past C.
+struct Slab {
+  __m512 w[9];
+  __m512 b;
+  __mmask16 m;
+};
 
+Slab load_slab(const float* w, const float* bias, int64_t c0, int64_t n) {
+  Slab s;
+  s.m = mask16(n);
+  alignas(64) float t[9][16];
+  for (int64_t c = 0; c < 16; ++c)
+    for (int k = 0; k < 9; ++k) t[k][c] = c < n ? w[(c0 + c) * 9 + k] : 0.0f;
+  for (int k = 0; k < 9; ++k) s.w[k] = _mm512_load_ps(t[k]);
+  s.b = bias ? _mm512_maskz_loadu_ps(s.m, bias + c0) : _mm512_setzero_ps();
+  return s;
+}
 
-// Output rows [y0, y1) of channels [c0, c0 + n) (n ≤ kBlock); wt [9][kBlock] the block's
-// weights by tap, b [kBlock] its bias.
-void depthwise_block(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* wt, const float* b,
-                     int64_t c0, int64_t n, int64_t y0, int64_t y1, float* out) {
-  __mmask16 m[kBlockVecs];
-  for (int64_t j = 0; j < kBlockVecs; ++j) m[j] = mask16(n - 16 * j > 0 ? n - 16 * j : 0);
-  for (int64_t y = y0; y < y1; ++y)
-    for (int64_t x = 0; x < W; ++x) {
-      __m512 acc[kBlockVecs];
-      for (int64_t j = 0; j < kBlockVecs; ++j) acc[j] = _mm512_maskz_loadu_ps(m[j], b + 16 * j);
-      for (int64_t dy = 0; dy < 3; ++dy) {
-        const int64_t yy = y + dy - 1;
-        if (yy < 0 || yy >= H) continue;
-        for (int64_t dx = 0; dx < 3; ++dx) {
-          const int64_t xx = x + dx - 1;
-          if (xx < 0 || xx >= W) continue;
-          const float* s = in + ((yy - row0) * W + xx) * C + c0;
-          const float* w = wt + (dy * 3 + dx) * kBlock;
-          for (int64_t j = 0; j < kBlockVecs; ++j) {
-            if (!m[j]) break;
-            const __m512 p = product(_mm512_loadu_ps(w + 16 * j), _mm512_maskz_loadu_ps(m[j], s + 16 * j));
-            acc[j] = _mm512_add_ps(acc[j], p);
-          }
-        }
-      }
-      float* o = out + ((y - y0) * W + x) * C + c0;
-      for (int64_t j = 0; j < kBlockVecs && m[j]; ++j) _mm512_mask_storeu_ps(o + 16 * j, m[j], acc[j]);
+// The input rows of output row y that are inside the map, in dy order (y itself always is).
+struct TapRows {
+  const float* row[3];
+  int dy[3];
+  int n = 0;
+};
+
+TapRows tap_rows(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, int64_t y, int64_t c0) {
+  TapRows t;
+  for (int dy = 0; dy < 3; ++dy) {
+    const int64_t yy = y + dy - 1;
+    if (yy < 0 || yy >= H) continue;
+    t.row[t.n] = in + (yy - row0) * W * C + c0;
+    t.dy[t.n++] = dy;
+  }
+  return t;
+}
+
+// Output pixel x with its taps checked against the row's ends (skipped outside the map).
+__m512 checked_pixel(const Slab& s, const TapRows& r, int64_t W, int64_t C, int64_t x) {
+  __m512 acc = s.b;
+  for (int i = 0; i < r.n; ++i)
+    for (int dx = 0; dx < 3; ++dx) {
+      const int64_t xx = x + dx - 1;
+      if (xx < 0 || xx >= W) continue;
+      acc = _mm512_add_ps(acc, product(s.w[r.dy[i] * 3 + dx], _mm512_maskz_loadu_ps(s.m, r.row[i] + xx * C)));
     }
+  return acc;
+}
+
+// kPixels neighbouring output pixels from x on, none at a row's end: their sums are
+// independent chains, so the adds' latency is hidden (one pixel's nine adds are a chain).
+constexpr int64_t kPixels = 4;
+void inner_pixels(const Slab& s, const TapRows& r, int64_t C, int64_t x, float* o) {
+  __m512 acc[kPixels];
+  for (int64_t p = 0; p < kPixels; ++p) acc[p] = s.b;
+  for (int i = 0; i < r.n; ++i)
+    for (int dx = 0; dx < 3; ++dx) {
+      const __m512 w = s.w[r.dy[i] * 3 + dx];
+      const float* src = r.row[i] + (x + dx - 1) * C;
+      for (int64_t p = 0; p < kPixels; ++p)
+        acc[p] = _mm512_add_ps(acc[p], product(w, _mm512_maskz_loadu_ps(s.m, src + p * C)));
+    }
+  for (int64_t p = 0; p < kPixels; ++p) _mm512_mask_storeu_ps(o + p * C, s.m, acc[p]);
+}
+
+// Output row y of one slab; o: the row's output at the slab's first channel.
+void slab_row(const Slab& s, const TapRows& r, int64_t W, int64_t C, float* o) {
+  _mm512_mask_storeu_ps(o, s.m, checked_pixel(s, r, W, C, 0));
+  int64_t x = 1;
+  for (; x + kPixels <= W - 1; x += kPixels) inner_pixels(s, r, C, x, o + x * C);
+  for (; x < W; ++x) _mm512_mask_storeu_ps(o + x * C, s.m, checked_pixel(s, r, W, C, x));
 }
 }  // namespace
 
+// Per element the reference's operations in its order: the bias, then per tap in (dy, dx)
+// order a product and a separate add (product() keeps GCC from contracting them).
 void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
                            const float* bias, int64_t y0, int64_t y1, float* out) {
   if (y1 <= y0 || W <= 0 || C <= 0) return;
-  alignas(64) float wt[9 * kBlock];  // the block's weights by tap: [9][kBlock] from PyTorch's [C][1][3][3]
-  alignas(64) float b[kBlock];
-  for (int64_t c0 = 0; c0 < C; c0 += kBlock) {
-    const int64_t n = C - c0 < kBlock ? C - c0 : kBlock;
-    for (int64_t c = 0; c < kBlock; ++c) {
-      b[c] = c < n && bias ? bias[c0 + c] : 0.0f;
-      for (int64_t t = 0; t < 9; ++t) wt[t * kBlock + c] = c < n ? w[(c0 + c) * 9 + t] : 0.0f;
-    }
-    depthwise_block(in, row0, H, W, C, wt, b, c0, n, y0, y1, out);
+  for (int64_t c0 = 0; c0 < C; c0 += 16) {
+    const Slab s = load_slab(w, bias, c0, C - c0 < 16 ? C - c0 : 16);
+    for (int64_t y = y0; y < y1; ++y)
+      slab_row(s, tap_rows(in, row0, H, W, C, y, c0), W, C, out + (y - y0) * W * C + c0);
   }
 }
 
