@@ -5,6 +5,9 @@
 #include "runtime/core/arena.h"
 #include "runtime/kernels/ref/attention.h"
 #include "runtime/kernels/ref/gemm.h"
+#if defined(__x86_64__)
+#include "runtime/kernels/x86/kernels_x86.h"
+#endif
 
 namespace dtrt {
 
@@ -116,16 +119,13 @@ namespace {
 struct MaskedS8Scratch {  // the layout of masked_attention_gemm_s8's scratch, 64-byte aligned parts
   float* ref;      // the scalar kernel's scratch for a mixed query tile
   float* sk;       // [nk]         key scales
-  int32_t* ksum;   // [nk]         Σ_d kq (the u8×s8 kernels' offset correction)
   int8_t* kq;      // [nk][hd]     keys, per-row int8
   int8_t* kg;      // [nk][hd]     a query tile's allowed keys of kq, side by side
   float* skg;      // [nk]         their scales
-  int32_t* ksg;    // [nk]         their Σ_d kq
   int8_t* vq;      // [hd][nk]     values transposed, per-channel int8
   int8_t* vg;      // [hd + 1][nk] a query tile's allowed columns of vq; row hd all ones (Σ pq)
   float* deq_v;    // [hd + 1]     value scales, 1 for the ones row
-  int32_t* vsum;   // [hd + 1]     row sums of vg
-  void* attn;      // kern::attention_s8_prequantized's scratch
+  void* attn;      // kern::attention_s8_prequantized's scratch (the row sums, where it needs them)
   size_t bytes;
 };
 
@@ -140,34 +140,38 @@ MaskedS8Scratch masked_s8_layout(void* base, int64_t nk, int64_t hd) {
   MaskedS8Scratch l;
   l.ref = reinterpret_cast<float*>(take(ref::masked_attention_s8_scratch_floats(nk, hd) * f));
   l.sk = reinterpret_cast<float*>(take(n * f));
-  l.ksum = reinterpret_cast<int32_t*>(take(n * 4));
   l.kq = reinterpret_cast<int8_t*>(take(n * h));
   l.kg = reinterpret_cast<int8_t*>(take(n * h));
   l.skg = reinterpret_cast<float*>(take(n * f));
-  l.ksg = reinterpret_cast<int32_t*>(take(n * 4));
   l.vq = reinterpret_cast<int8_t*>(take(h * n));
   l.vg = reinterpret_cast<int8_t*>(take((h + 1) * n));
   l.deq_v = reinterpret_cast<float*>(take((h + 1) * f));
-  l.vsum = reinterpret_cast<int32_t*>(take((h + 1) * 4));
   l.attn = take(kern::attention_s8_prequantized_scratch_bytes(nk, hd));
   l.bytes = at;
   return l;
 }
 
-// The allowed keys (rows of kq, their scales and sums) and the allowed columns of Vᵀ for one
+// The allowed keys (rows of kq and their scales) and the allowed columns of Vᵀ for one
 // row of the summary, side by side, and a row of ones: the operands of
 // kern::attention_s8_prequantized for every query tile with that row.
 void gather_allowed(const MaskedS8Scratch& l, const ref::MaskTiles& t, const uint8_t* row, int64_t hd, int64_t n) {
   for_each_allowed_run(t, row, [&](int64_t c0, int64_t nc, int64_t col) {
     std::memcpy(l.kg + col * hd, l.kq + c0 * hd, static_cast<size_t>(nc * hd));
     std::memcpy(l.skg + col, l.sk + c0, static_cast<size_t>(nc) * sizeof(float));
-    std::memcpy(l.ksg + col, l.ksum + c0, static_cast<size_t>(nc) * sizeof(int32_t));
     for (int64_t d = 0; d < hd; ++d) std::memcpy(l.vg + d * n + col, l.vq + d * t.nk + c0, static_cast<size_t>(nc));
   });
   std::memset(l.vg + hd * n, 1, static_cast<size_t>(n));
-  ref::weight_row_sums_s8(l.vg, hd + 1, n, l.vsum);
 }
 }  // namespace
+
+void masked_quantize_values_s8(const kern::KernelSet& ks, const float* v, int64_t ldv, int64_t nk, int64_t hd,
+                               int8_t* vt, float* sv) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels()) return kern::avx512::quantize_value_channels_t_s8(v, ldv, nk, hd, vt, sv);
+#endif
+  (void)ks;
+  ref::quantize_value_channels_s8(v, ldv, nk, hd, vt, 1, nk, sv);
+}
 
 size_t masked_attention_gemm_s8_scratch_bytes(int64_t, int64_t nk, int64_t hd) {
   return masked_s8_layout(nullptr, nk, hd).bytes;
@@ -183,10 +187,9 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
   }
   const MaskedS8Scratch l = masked_s8_layout(scratch, nk, hd);
   ks.quantize_rows_s8(k, nk, hd, ldk, l.kq, hd, l.sk);
-  ref::weight_row_sums_s8(l.kq, nk, hd, l.ksum);
   // Straight into Vᵀ's int8 (kern::attention_s8_composite transposes to fp32 first; that is
   // T·hd more floats of scratch here).
-  ref::quantize_value_channels_s8(v, ldv, nk, hd, l.vq, 1, nk, l.deq_v);
+  masked_quantize_values_s8(ks, v, ldv, nk, hd, l.vq, l.deq_v);
   l.deq_v[hd] = 1.0f;
   const uint8_t* gathered = nullptr;  // the summary row whose allowed keys and values kg, vg hold
   for (int32_t qt = qt_begin; qt < qt_end; ++qt) {
@@ -209,8 +212,9 @@ void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t
       gathered = row;
     }
     // The query blocks of ref::kAttnBlockS8 count from the tile's start, as the reference's.
-    kern::attention_s8_prequantized(ks, q + r0 * ldq, ldq, r1 - r0, l.kg, l.skg, l.ksg, l.vg, l.deq_v, l.vsum, n, hd,
-                                    scale, prepare, l.attn, out + r0 * ldo, ldo);
+    // No row sums: a kernel that needs them finds them on `prepare` (the fused one does not).
+    kern::attention_s8_prequantized(ks, q + r0 * ldq, ldq, r1 - r0, l.kg, l.skg, nullptr, l.vg, l.deq_v, nullptr, n,
+                                    hd, scale, prepare, l.attn, out + r0 * ldo, ldo);
   }
 }
 

@@ -36,6 +36,12 @@ void masked_attention_gemm_f32(const kern::KernelSet& ks, const float* q, int64_
 // values. Mixed tiles go to the scalar kernel, as in the fp32 version.
 size_t masked_attention_gemm_s8_scratch_bytes(int64_t max_q_tile, int64_t nk, int64_t hd);
 
+// Its values' quantisation: ref::quantize_value_channels_s8 of v [nk][hd] (row stride ldv)
+// into Vᵀ, vt [hd][nk], scales sv [hd]. Not a KernelSet entry (every set would have to fill
+// it, and only x86-avx512 has a fast one: the reference reads a column at a time).
+void masked_quantize_values_s8(const kern::KernelSet& ks, const float* v, int64_t ldv, int64_t nk, int64_t hd,
+                               int8_t* vt, float* sv);
+
 void masked_attention_gemm_s8(const kern::KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
                               const float* v, int64_t ldv, int64_t hd, float scale, const ref::MaskTiles& tiles,
                               int32_t qt_begin, int32_t qt_end, void* scratch, float* out, int64_t ldo);

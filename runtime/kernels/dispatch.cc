@@ -160,6 +160,8 @@ struct Carve {
 };
 
 struct S8BlockScratch {  // attention_s8_prequantized_composite's scratch
+  int32_t* ksum;   // [n]          the keys' row sums, when the caller gives none
+  int32_t* vsum;   // [hd + 1]     the values', likewise
   float* s;        // [B][n]       scores, then exponentials
   float* deq_s;    // [n]          sq · sk
   float* qs;       // [B]          per-row query scales of the block
@@ -172,6 +174,8 @@ S8BlockScratch s8_block_layout(void* base, int64_t nk, int64_t hd) {
   Carve c{base};
   const size_t f = sizeof(float), n = static_cast<size_t>(nk), h = static_cast<size_t>(hd);
   S8BlockScratch l;
+  l.ksum = reinterpret_cast<int32_t*>(c.take(n * sizeof(int32_t)));
+  l.vsum = reinterpret_cast<int32_t*>(c.take((h + 1) * sizeof(int32_t)));
   l.s = reinterpret_cast<float*>(c.take(B * n * f));
   l.deq_s = reinterpret_cast<float*>(c.take(n * f));
   l.qs = reinterpret_cast<float*>(c.take(B * f));
@@ -272,7 +276,7 @@ void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, co
 void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq,
                                          const int8_t* kq, const float* sk, const int32_t* ksum, const int8_t* vt,
                                          const float* sv, const int32_t* vsum, int64_t n, int64_t hd, float scale,
-                                         bool, void* scratch, float* out, int64_t ldo) {
+                                         bool prepare, void* scratch, float* out, int64_t ldo) {
   if (n == 0) {
     for (int64_t r = 0; r < nq; ++r)
       for (int64_t d = 0; d < hd; ++d) out[r * ldo + d] = 0.0f;
@@ -282,6 +286,14 @@ void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, in
   // Aligned up (the layout's bytes leave room): the Linears' pack scratch must be.
   void* base = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
   const S8BlockScratch l = s8_block_layout(base, n, hd);
+  if (!ksum) {  // found once per operands, kept in the scratch for the calls without `prepare`
+    if (prepare) ref::weight_row_sums_s8(kq, n, hd, l.ksum);
+    ksum = l.ksum;
+  }
+  if (!vsum) {
+    if (prepare) ref::weight_row_sums_s8(vt, hd + 1, n, l.vsum);
+    vsum = l.vsum;
+  }
   for (int64_t b0 = 0; b0 < nq; b0 += B) {
     const int64_t m = nq - b0 < B ? nq - b0 : B;
     const float* qb = q + b0 * ldq;

@@ -116,6 +116,8 @@ struct KernelSet {
   // ksum), values vt [hd + 1][n] (per-channel int8 over all of the head's keys, scales sv; row
   // hd all ones with sv[hd] = 1, its sums vsum [hd + 1]); queries per block of
   // ref::kAttnBlockS8 from q. The arithmetic of ref::masked_attention_s8 for those keys.
+  // ksum and vsum may both be null: a kernel that needs them then finds them itself on
+  // `prepare` (the composite, into its scratch; the fused kernel does not read them).
   // `prepare`: the operands differ from the last call's on this scratch (false: the same
   // operands, which a set may keep packed in the scratch). attention_s8_prequantized_composite,
   // or a fused kernel (x86-avx512). scratch: attention_s8_prequantized_scratch_bytes(n, hd).

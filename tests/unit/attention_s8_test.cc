@@ -212,8 +212,9 @@ Quantized quantize_head(const Head& h) {
 
 // Two calls on one scratch (garbage-filled, one byte off its alignment, fenced): the second
 // with prepare = false and other queries, as the decoder's tiles of one token group.
+// give_sums false: null row sums, as the decoder passes them.
 std::vector<float> run_prequantized(const kern::KernelSet& ks, bool composite, const Head& h, const Quantized& z,
-                                    const Head& h2, float scale) {
+                                    const Head& h2, float scale, bool give_sums = true) {
   const int64_t ldo = h.hd + 3;
   std::vector<float> out(static_cast<size_t>((h.nq + h2.nq) * ldo), 7.0f);
   const size_t bytes = kern::attention_s8_prequantized_scratch_bytes(z.n, z.hd);
@@ -221,10 +222,12 @@ std::vector<float> run_prequantized(const kern::KernelSet& ks, bool composite, c
   uint8_t* s = static_cast<uint8_t*>(scratch.p) + 1;
   std::memset(s, 0xa5, bytes + 256);
   auto fn = composite ? kern::attention_s8_prequantized_composite : ks.attention_s8_prequantized;
-  fn(ks, h.q(), h.ld, h.nq, z.kq.data(), z.sk.data(), z.ksum.data(), z.vt.data(), z.sv.data(), z.vsum.data(), z.n,
-     z.hd, scale, true, s, out.data(), ldo);
-  fn(ks, h2.q(), h2.ld, h2.nq, z.kq.data(), z.sk.data(), z.ksum.data(), z.vt.data(), z.sv.data(), z.vsum.data(), z.n,
-     z.hd, scale, false, s, out.data() + h.nq * ldo, ldo);
+  const int32_t* ksum = give_sums ? z.ksum.data() : nullptr;
+  const int32_t* vsum = give_sums ? z.vsum.data() : nullptr;
+  fn(ks, h.q(), h.ld, h.nq, z.kq.data(), z.sk.data(), ksum, z.vt.data(), z.sv.data(), vsum, z.n, z.hd, scale, true, s,
+     out.data(), ldo);
+  fn(ks, h2.q(), h2.ld, h2.nq, z.kq.data(), z.sk.data(), ksum, z.vt.data(), z.sv.data(), vsum, z.n, z.hd, scale, false,
+     s, out.data() + h.nq * ldo, ldo);
   for (size_t i = 0; i < 256; ++i) EXPECT_EQ(s[bytes + i], 0xa5) << "scratch written past its size, byte " << i;
   for (int64_t i = 0; i < h.nq + h2.nq; ++i)
     for (int64_t d = h.hd; d < ldo; ++d) EXPECT_EQ(out[i * ldo + d], 7.0f) << "wrote past hd";
@@ -249,6 +252,24 @@ TEST(AttentionS8Prequantized, FusedEqualsTheCompositeOnEveryTail) {
           ++shapes;
         }
   std::printf("[ s8 prequantized ] %d shapes bit-exact\n", shapes);
+}
+
+// Without row sums (the decoder passes none) the composite finds them itself on `prepare`
+// and keeps them for the next call on the same scratch: the same bits as with them given.
+TEST(AttentionS8Prequantized, CompositeWithoutRowSumsEqualsItWithThem) {
+  const kern::KernelSet* all[kern::kMaxKernelSets];
+  const int n_sets = kern::available_kernels(all, kern::kMaxKernelSets);
+  SplitMix64 r{72};
+  for (int s = 0; s < n_sets; ++s)
+    for (int64_t n : {1, 5, 17, 130})
+      for (int64_t hd : {3, 16, 64}) {
+        const Head h = make_head(&r, 7, n, hd), h2 = make_head(&r, 65, n, hd);
+        const Quantized z = quantize_head(h);
+        const std::vector<float> with = run_prequantized(*all[s], true, h, z, h2, 0.17f);
+        const std::vector<float> without = run_prequantized(*all[s], true, h, z, h2, 0.17f, false);
+        ASSERT_EQ(0, std::memcmp(with.data(), without.data(), with.size() * sizeof(float)))
+            << all[s]->name << " n " << n << " hd " << hd;
+      }
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <random>
 #include <vector>
 
@@ -305,6 +306,40 @@ TEST(DecoderAttentionS8, NoKeysGivesZeros) {
   std::vector<float> want;
   expect_gemm_s8_matches_ref(t, whole(t), qkv, D, hd, 1, 5, &want);
   for (float x : want) EXPECT_EQ(x, 0.0f);
+}
+
+// The values' quantisation into Vᵀ on every set against the reference, bit for bit: key
+// counts around the 16-key transpose (none, tails), channel counts around the 16-channel
+// slab, a row stride past hd, NaN and ±Inf values, an all-zero channel, a channel with an
+// Inf (its scale Inf, its codes 0), and nothing written past Vᵀ.
+TEST(DecoderAttentionS8, ValuesQuantisedIntoVtEqualTheReference) {
+  const kern::KernelSet* sets[kern::kMaxKernelSets];
+  const int n_sets = kern::available_kernels(sets, kern::kMaxKernelSets);
+  std::mt19937 rng(5);
+  std::normal_distribution<float> nd;
+  for (int64_t nk : {0, 1, 15, 16, 17, 40, 100})
+    for (int64_t hd : {1, 3, 16, 17, 33, 64}) {
+      const int64_t ldv = 3 * hd + 1;
+      std::vector<float> v(static_cast<size_t>((nk + 1) * ldv));
+      for (float& x : v) x = 3.0f * nd(rng);
+      if (nk > 2 && hd > 2) {
+        for (int64_t j = 0; j < nk; ++j) v[j * ldv + 1] = 0.0f;  // channel 1 all zero
+        v[1 * ldv + 2] = INFINITY;                               // channel 2 has an Inf
+        v[2 * ldv + 0] = NAN, v[0 * ldv + hd - 1] = -INFINITY;
+      }
+      const size_t n = static_cast<size_t>(hd * nk);
+      std::vector<int8_t> want(n + 16, 77);
+      std::vector<float> want_s(static_cast<size_t>(hd) + 1, 9.0f);
+      ref::quantize_value_channels_s8(v.data(), ldv, nk, hd, want.data(), 1, nk, want_s.data());
+      for (int s = 0; s < n_sets; ++s) {
+        std::vector<int8_t> got(n + 16, 77);
+        std::vector<float> got_s(static_cast<size_t>(hd) + 1, 9.0f);
+        masked_quantize_values_s8(*sets[s], v.data(), ldv, nk, hd, got.data(), got_s.data());
+        ASSERT_EQ(want, got) << sets[s]->name << " nk " << nk << " hd " << hd;
+        ASSERT_EQ(0, std::memcmp(want_s.data(), got_s.data(), got_s.size() * sizeof(float)))
+            << sets[s]->name << " scales, nk " << nk << " hd " << hd;
+      }
+    }
 }
 
 }  // namespace

@@ -219,24 +219,57 @@ inline void store_interleaved(__m128i a, __m128i b, __m128i c, __m128i d, int8_t
   _mm_store_si128(o + 3, _mm_unpackhi_epi16(ab1, cd1));
 }
 
+// The value scales of channels [d0, d0 + 16) (lanes md) over all nk keys, as
+// ref::quantize_value_channels_s8 finds them: sv = max|v| / 127 stored (lanes md), and
+// 1 / sv returned (0 for a channel whose values are all zero or NaN).
+__m512 value_channel_inverses(const float* v, int64_t ldv, int64_t nk, int64_t d0, __mmask16 md, float* sv) {
+  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
+  __m512 mx = _mm512_setzero_ps();
+  for (int64_t j = 0; j < nk; ++j)
+    mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(md, v + j * ldv + d0), abs_mask), mx);  // NaN ignored
+  const __m512 s = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
+  _mm512_mask_storeu_ps(sv + d0, md, s);
+  return _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ), _mm512_set1_ps(1.0f), s);
+}
+
 // Values per channel (ref::quantize_value_channels_s8), 16 channels at a time, packed as
 // [nk4/4][hd16][4 keys]; keys past nk are 0.
 void pack_values(const float* v, int64_t ldv, int64_t nk, int64_t hd, const FusedS8Layout& l) {
-  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
   for (int64_t d0 = 0; d0 < l.hd16; d0 += 16) {
     const __mmask16 md = mask16(hd - d0);
-    __m512 mx = _mm512_setzero_ps();
-    for (int64_t j = 0; j < nk; ++j)
-      mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(md, v + j * ldv + d0), abs_mask), mx);  // NaN ignored
-    const __m512 sv = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
-    _mm512_store_ps(l.sv + d0, sv);
-    const __m512 inv = _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ),
-                                           _mm512_set1_ps(1.0f), sv);
+    _mm512_store_ps(l.sv + d0, _mm512_setzero_ps());  // the lanes past hd: 0
+    const __m512 inv = value_channel_inverses(v, ldv, nk, d0, md, l.sv);
     auto row = [&](int64_t j) {
       return j < nk ? quant16(v + j * ldv + d0, inv, md) : _mm_setzero_si128();
     };
     for (int64_t j = 0; j < nk; j += 4)
       store_interleaved(row(j), row(j + 1), row(j + 2), row(j + 3), l.vp + (j / 4 * l.hd16 + d0) * 4);
+  }
+}
+
+// r[i] byte c ↔ r[c] byte i: four rounds of interleaves, each doubling the width of what
+// moves together (bytes, 2, 4, 8 bytes).
+void transpose16x16_u8(__m128i r[16]) {
+  __m128i t[16];
+  for (int i = 0; i < 8; ++i) {  // t[2i], t[2i+1]: rows 2i, 2i+1 byte-interleaved, columns 0–7 / 8–15
+    t[2 * i] = _mm_unpacklo_epi8(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm_unpackhi_epi8(r[2 * i], r[2 * i + 1]);
+  }
+  __m128i u[16];  // u[4g + q]: rows 4g..4g+3 of columns 4q..4q+3, 4 bytes per column
+  for (int g = 0; g < 4; ++g)
+    for (int h = 0; h < 2; ++h) {
+      u[4 * g + 2 * h] = _mm_unpacklo_epi16(t[4 * g + h], t[4 * g + 2 + h]);
+      u[4 * g + 2 * h + 1] = _mm_unpackhi_epi16(t[4 * g + h], t[4 * g + 2 + h]);
+    }
+  __m128i w[16];  // w[8e + 2q + k]: rows 8e..8e+7 of columns 4q + 2k, 4q + 2k + 1, 8 bytes per column
+  for (int e = 0; e < 2; ++e)
+    for (int q = 0; q < 4; ++q) {
+      w[8 * e + 2 * q] = _mm_unpacklo_epi32(u[8 * e + q], u[8 * e + 4 + q]);
+      w[8 * e + 2 * q + 1] = _mm_unpackhi_epi32(u[8 * e + q], u[8 * e + 4 + q]);
+    }
+  for (int c = 0; c < 8; ++c) {  // column 2c and 2c + 1: the two halves of the rows
+    r[2 * c] = _mm_unpacklo_epi64(w[c], w[8 + c]);
+    r[2 * c + 1] = _mm_unpackhi_epi64(w[c], w[8 + c]);
   }
 }
 
@@ -396,6 +429,23 @@ void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq,
     pack_quantized_values(vt, sv, n, hd, l);
   }
   run_queries(ks, q, ldq, nq, n, hd, scale, l, out, ldo);
+}
+
+// ref::quantize_value_channels_s8 into Vᵀ (vt [hd][nk], sj 1, sd nk), bit-exact: 16 channels
+// at a time, their values quantised 16 keys at a time and transposed in registers.
+void quantize_value_channels_t_s8(const float* v, int64_t ldv, int64_t nk, int64_t hd, int8_t* vt, float* sv) {
+  for (int64_t d0 = 0; d0 < hd; d0 += 16) {
+    const __mmask16 md = mask16(hd - d0);
+    const int64_t nd = hd - d0 < 16 ? hd - d0 : 16;
+    const __m512 inv = value_channel_inverses(v, ldv, nk, d0, md, sv);
+    for (int64_t j0 = 0; j0 < nk; j0 += 16) {
+      __m128i r[16];
+      for (int64_t i = 0; i < 16; ++i) r[i] = j0 + i < nk ? quant16(v + (j0 + i) * ldv + d0, inv, md) : _mm_setzero_si128();
+      transpose16x16_u8(r);
+      const __mmask16 mj = mask16(nk - j0);
+      for (int64_t d = 0; d < nd; ++d) _mm_mask_storeu_epi8(vt + (d0 + d) * nk + j0, mj, r[d]);
+    }
+  }
 }
 
 }  // namespace avx512

@@ -47,6 +47,9 @@ void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq,
                                const float* sk, const int32_t* ksum, const int8_t* vt, const float* sv,
                                const int32_t* vsum, int64_t n, int64_t hd, float scale, bool prepare, void* scratch,
                                float* out, int64_t ldo);
+// ref::quantize_value_channels_s8 into Vᵀ [hd][nk] (attention_s8_avx512.cc; not a KernelSet
+// entry: runtime/graph/decoder_attention.cc picks it on this set).
+void quantize_value_channels_t_s8(const float* v, int64_t ldv, int64_t nk, int64_t hd, int8_t* vt, float* sv);
 // The fused int8 attention head (attention_s8_avx512.cc; ref::attention_head_s8's semantics).
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
