@@ -225,6 +225,33 @@ void resample_occupancy_rows_f32(const MapRows& vol, int64_t K, const OccAxes& a
       }
 }
 
+// On x86-avx512 the (x, y) corners' cells and weights are found here, as the reference finds
+// them (this file is built without FMA), and the kernel blends the column's Z voxels.
+void resample_occupancy_rows(const kern::KernelSet& ks, const MapRows& vol, int64_t K, const OccAxes& ax, int64_t X,
+                             int64_t Y, int64_t Z, int64_t iy0, int64_t iy1, float* occ) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels()) {
+    for (int64_t ix = 0; ix < X; ++ix)
+      for (int64_t iy = iy0; iy < iy1; ++iy) {
+        const float* cell[4];
+        float wxy[4];
+        for (int a = 0; a < 2; ++a) {  // h (y) corner, then w (x) corner: the reference's order
+          const int64_t h = a ? ax.y1[iy] : ax.y0[iy];
+          const float wy = a ? ax.yl[iy] : 1.0f - ax.yl[iy];
+          for (int b = 0; b < 2; ++b) {
+            cell[2 * a + b] = vol.at(h, b ? ax.x1[ix] : ax.x0[ix]);
+            wxy[2 * a + b] = wy * (b ? ax.xl[ix] : 1.0f - ax.xl[ix]);
+          }
+        }
+        kern::avx512::trilinear_column_f32(cell, wxy, ax.z0, ax.z1, ax.zl, Z, K, occ + (ix * Y + iy) * Z * K);
+      }
+    return;
+  }
+#endif
+  (void)ks;
+  resample_occupancy_rows_f32(vol, K, ax, X, Y, Z, iy0, iy1, occ);
+}
+
 void softplus_f32(float* x, int64_t n) {
   for (int64_t i = 0; i < n; ++i) x[i] = x[i] > 20.0f ? x[i] : std::log1p(std::exp(x[i]));
 }

@@ -92,6 +92,10 @@ OccAxes occupancy_axes_view(const float* scratch, int64_t X, int64_t Y, int64_t 
 // read must be inside it.
 void resample_occupancy_rows_f32(const MapRows& vol, int64_t K, const OccAxes& ax, int64_t X, int64_t Y,
                                  int64_t Z, int64_t iy0, int64_t iy1, float* occ);
+// The same on kernel set ks (x86-avx512 blends a column of voxels in vectors of classes,
+// bit-identical; others run the reference).
+void resample_occupancy_rows(const kern::KernelSet& ks, const MapRows& vol, int64_t K, const OccAxes& ax, int64_t X,
+                             int64_t Y, int64_t Z, int64_t iy0, int64_t iy1, float* occ);
 
 void softplus_f32(float* x, int64_t n);
 

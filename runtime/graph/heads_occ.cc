@@ -213,7 +213,8 @@ void occ_band(const HeadCtx& ctx, const ModelConfig& c, const OccHeadW& w, const
   }
   // The 1×1×1 classifier on the sampled rows, then the trilinear resampling of the band.
   ctx.linear(w.cls, vol + (lgr.lo - vr.lo) * per_row * Cv, lgr.n() * per_row, Cv, lg, K);
-  heads::resample_occupancy_rows_f32(MapRows{lg, lgr.lo, lgr.n(), Hu, Wu, S * K}, K, ax, P.X, P.Y, P.Z, iy0, iy1, occ);
+  heads::resample_occupancy_rows(*ctx.ks, MapRows{lg, lgr.lo, lgr.n(), Hu, Wu, S * K}, K, ax, P.X, P.Y, P.Z, iy0, iy1,
+                                 occ);
 }
 
 }  // namespace

@@ -271,6 +271,44 @@ TEST(Heads, OccupancyAxisMapsVoxelCentresInMetres) {
   EXPECT_TRUE(i0[0] == 0 && l1[0] == 0.0f);
 }
 
+// The occupancy resampling on every kernel set (x86-avx512: a vector blend per column) is
+// the reference bit for bit: class counts around the vector width, grids finer and coarser
+// than the volume (clamped edges, λ = 0 taps), a band of output rows read from a band of
+// volume rows, NaN and ±Inf logits, and nothing written outside the band's voxels.
+TEST(Heads, OccupancyResampleEveryKernelSetIsBitIdenticalToTheReference) {
+  struct Case {
+    int64_t K, X, Y, Z, Hu, Wu, S, iy0, iy1;
+  };
+  const Case cases[] = {{1, 5, 6, 4, 4, 3, 2, 0, 6},     {16, 7, 9, 5, 5, 6, 4, 2, 7}, {17, 4, 4, 16, 3, 3, 8, 1, 3},
+                        {33, 3, 10, 3, 12, 4, 3, 4, 10}, {18, 6, 6, 6, 6, 6, 6, 0, 6}};
+  uint64_t seed = 90;
+  for (const Case& k : cases) {
+    std::vector<float> axes(static_cast<size_t>(3 * (k.X + k.Y + k.Z)));
+    int32_t* ix = reinterpret_cast<int32_t*>(axes.data());
+    float* lerp = axes.data() + 2 * (k.X + k.Y + k.Z);
+    heads::occupancy_axis(k.X, -50.0, 50.0, k.Wu, -51.2, 51.2, ix, ix + k.X, lerp);
+    heads::occupancy_axis(k.Y, -50.0, 50.0, k.Hu, -51.2, 51.2, ix + 2 * k.X, ix + 2 * k.X + k.Y, lerp + k.X);
+    heads::occupancy_axis(k.Z, -5.0, 3.0, k.S, -5.0, 3.0, ix + 2 * (k.X + k.Y), ix + 2 * (k.X + k.Y) + k.Z,
+                          lerp + k.X + k.Y);
+    const heads::OccAxes ax = heads::occupancy_axes_view(axes.data(), k.X, k.Y, k.Z);
+    // The volume rows the band reads, and only those.
+    int64_t lo = k.Hu, hi = 0;
+    for (int64_t iy = k.iy0; iy < k.iy1; ++iy) lo = std::min<int64_t>(lo, ax.y0[iy]), hi = std::max<int64_t>(hi, ax.y1[iy] + 1);
+    const int64_t C = k.S * k.K;
+    std::vector<float> vol = random_floats((hi - lo) * k.Wu * C, ++seed);
+    vol[1] = NAN, vol[vol.size() / 2] = INFINITY, vol.back() = -INFINITY;
+    const MapRows band{vol.data(), lo, hi - lo, k.Hu, k.Wu, C};
+    const size_t n = static_cast<size_t>(k.X * k.Y * k.Z * k.K);
+    std::vector<float> want(n + 1, NAN);
+    heads::resample_occupancy_rows_f32(band, k.K, ax, k.X, k.Y, k.Z, k.iy0, k.iy1, want.data());
+    const std::string what = "K " + std::to_string(k.K) + " X " + std::to_string(k.X) + " Y " + std::to_string(k.Y) +
+                             " Z " + std::to_string(k.Z);
+    expect_every_set_bit_identical(want, 0, n, what, [&](const kern::KernelSet& ks, float* out) {
+      heads::resample_occupancy_rows(ks, band, k.K, ax, k.X, k.Y, k.Z, k.iy0, k.iy1, out);
+    });
+  }
+}
+
 // Seeded weights of a config, bound by name without a model file.
 class SeededBinder final : public WeightBinder {
  public:

@@ -10,6 +10,8 @@
 //                          moves values, so it is exact too.
 //   bilinear_blend_row_f32 the bilinear resize's blend of four source pixels: the
 //                          reference's products and adds in its order, no FMA.
+//   trilinear_column_f32   the occupancy resampling's blend of eight corners for a column
+//                          of voxels, 16 classes per vector; the same, so exact.
 #include "runtime/kernels/x86/avx512_common.h"
 
 #include "runtime/kernels/x86/kernels_x86.h"
@@ -190,6 +192,26 @@ void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const i
       v = _mm512_add_ps(v, product(c, _mm512_maskz_loadu_ps(m, s10 + ch)));
       v = _mm512_add_ps(v, product(d, _mm512_maskz_loadu_ps(m, s11 + ch)));
       _mm512_mask_storeu_ps(o + ch, m, v);
+    }
+  }
+}
+
+void trilinear_column_f32(const float* const cell[4], const float wxy[4], const int32_t* z0, const int32_t* z1,
+                          const float* zl, int64_t Z, int64_t K, float* out) {
+  for (int64_t iz = 0; iz < Z; ++iz) {
+    const float lz = zl[iz];
+    const int64_t off[2] = {static_cast<int64_t>(z0[iz]) * K, static_cast<int64_t>(z1[iz]) * K};
+    __m512 wt[8];  // corner 2c + ... : the reference's (a, b, c) order, c innermost
+    for (int i = 0; i < 4; ++i)
+      for (int c = 0; c < 2; ++c) wt[2 * i + c] = _mm512_set1_ps(wxy[i] * (c ? lz : 1.0f - lz));
+    float* o = out + iz * K;
+    for (int64_t k = 0; k < K; k += 16) {
+      const __mmask16 m = mask16(K - k);
+      __m512 acc = _mm512_setzero_ps();
+      for (int i = 0; i < 4; ++i)
+        for (int c = 0; c < 2; ++c)
+          acc = _mm512_add_ps(acc, product(wt[2 * i + c], _mm512_maskz_loadu_ps(m, cell[i] + off[c] + k)));
+      _mm512_mask_storeu_ps(o + k, m, acc);
     }
   }
 }

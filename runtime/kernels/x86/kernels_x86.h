@@ -67,6 +67,12 @@ void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t 
 void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const int64_t* x0, const int64_t* x1,
                             const float* w00, const float* w01, const float* w10, const float* w11, int64_t n,
                             float* out);
+// The Z voxels of one (x, y) column of the occupancy resampling (heads::resample_occupancy_rows
+// finds the corners): out[iz][k] = Σ over the (y, x) corners i and z corners c, in that
+// order, of (wxy[i]·(c ? zl : 1 − zl)[iz])·cell[i][z_c[iz]·K + k], each product rounded and
+// added to a sum starting at 0, as the reference.
+void trilinear_column_f32(const float* const cell[4], const float wxy[4], const int32_t* z0, const int32_t* z1,
+                          const float* zl, int64_t Z, int64_t K, float* out);
 // The bf16 Linear has two tiles (gemm_bf16_avx512.cc): native vdpbf16ps, and bf16 widened
 // into the fp32 FMA tile (gemm_avx512.cc). linear_bf16 runs bf16_tile(): chosen once by a
 // measured issue rate (kAuto: not chosen yet, measure on the next call), or forced.
