@@ -99,7 +99,7 @@ struct Collector {
 
 void observe(void* ctx, const char* name, const float* x, int64_t rows, int64_t cols, int64_t ld) {
   Collector* c = static_cast<Collector*>(ctx);
-  if (name == nullptr) return;
+  if (name == nullptr || x == nullptr) return;  // x null: an int8 conv that makes no input rows
   if (!c->histogram) {
     std::vector<double> col(static_cast<size_t>(cols), 0.0);
     uint64_t non_finite = 0;

@@ -79,7 +79,7 @@ struct LayerProbe {
 
 void probe(void* ctx, const char* name, const float* x, int64_t rows, int64_t cols, int64_t ld) {
   LayerProbe* p = static_cast<LayerProbe*>(ctx);
-  if (name == nullptr) return;
+  if (name == nullptr || x == nullptr) return;  // x null: an int8 conv that makes no input rows
   auto a = p->ref_w.find(name), b = p->q_w.find(name);
   if (a == p->ref_w.end() || b == p->q_w.end()) return;
   const LinearW& lr = *a->second;

@@ -50,7 +50,8 @@ struct DecoderOptions {
   const char* kernels = nullptr;
   // Called before every Linear/conv with its fp32 input rows, as TokenizerOptions::observer
   // (calibration in dt-quant, per-layer errors in dt-accuracy). With a pool it may be called
-  // from several workers at once. Null in production.
+  // from several workers at once. Null in production. x is null (rows and cols still given)
+  // for an int8 conv that runs without input rows: the view heads' direct output conv.
   void (*observer)(void* ctx, const char* weight, const float* x, int64_t rows, int64_t cols, int64_t ld) = nullptr;
   void* observer_ctx = nullptr;
   // Called before (end = false) and after (end = true) every node, as TokenizerOptions::node_hook

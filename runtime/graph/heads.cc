@@ -66,6 +66,28 @@ void im2col3x3(const kern::KernelSet& ks, const MapRows& in, int stride, int64_t
   im2col3x3_f32(in, stride, Wo, p0, n, relu_first, col);
 }
 
+bool conv3x3_s8_direct(const kern::KernelSet& ks, const MapRows& in, const int8_t* w, const float* deq,
+                       const int32_t* wsum, const float* bias, int64_t N, float in_scale, bool relu, int64_t oy0,
+                       int64_t oy1, void* scratch, size_t bytes, float* out) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels())
+    return kern::avx512::conv3x3_s8_rows(in.data, in.row0, in.H, in.W, in.C, w, deq, wsum, bias, N, in_scale, relu, oy0,
+                                         oy1, scratch, bytes, out);
+#endif
+  (void)ks, (void)in, (void)w, (void)deq, (void)wsum, (void)bias, (void)N, (void)in_scale, (void)relu, (void)oy0;
+  (void)oy1, (void)scratch, (void)bytes, (void)out;
+  return false;
+}
+
+size_t conv3x3_s8_direct_bytes(const kern::KernelSet& ks, int64_t W, int64_t C, int64_t N, int64_t out_rows) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels() && C >= 4 && C <= 64 && 64 % C == 0)
+    return kern::avx512::conv3x3_s8_scratch_bytes(W, C, N, out_rows);
+#endif
+  (void)ks, (void)W, (void)C, (void)N, (void)out_rows;
+  return 0;
+}
+
 void im2col3x3x3_f32(const MapRows& vol, int64_t S, int64_t v0, int64_t n, float* col) {
   const int64_t Ci = vol.C, W = vol.W;
   const MapRows cells{vol.data, vol.row0, vol.rows, vol.H, vol.W, S * Ci};  // one "pixel" = S slices of C

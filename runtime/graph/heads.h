@@ -51,6 +51,19 @@ void im2col3x3_f32(const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_
 void im2col3x3(const kern::KernelSet& ks, const MapRows& in, int stride, int64_t Wo, int64_t p0, int64_t n,
                bool relu_first, float* col);
 
+// An int8 3×3 conv (stride 1, padding 1) of output rows [oy0, oy1) of `in` without im2col,
+// into out [rows][W][N]: exactly im2col3x3 + ks.linear_s8 with the [N][C·9] weights w, their
+// deq, wsum and in_scale (relu: Act::kRelu). Only x86-avx512 has it, for maps whose C is a
+// multiple of 4 dividing 64 (the view heads' full-resolution output conv); false (nothing
+// written) on any other set or shape, or when `bytes` of scratch are too few: then the
+// caller runs im2col and the Linear.
+bool conv3x3_s8_direct(const kern::KernelSet& ks, const MapRows& in, const int8_t* w, const float* deq,
+                       const int32_t* wsum, const float* bias, int64_t N, float in_scale, bool relu, int64_t oy0,
+                       int64_t oy1, void* scratch, size_t bytes, float* out);
+// The scratch it needs for `out_rows` output rows at once (fewer: it goes in smaller bands),
+// 0 where it does not run.
+size_t conv3x3_s8_direct_bytes(const kern::KernelSet& ks, int64_t W, int64_t C, int64_t N, int64_t out_rows);
+
 // The volume band holds rows [row0, row0 + rows) of an [H][W][S][C] volume. For output
 // voxels v0 … v0 + n − 1, voxel v = (y·W + x)·S + z counted from global row 0:
 // col[i][ci·27 + kz·9 + ky·3 + kx] = vol(y + ky − 1, x + kx − 1, z + kz − 1), 0 outside.

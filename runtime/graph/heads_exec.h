@@ -71,6 +71,7 @@ struct ViewDecoderPlan {
   int64_t band;        // output rows per band of the upsampling stages
   // Offsets (floats) into the scratch, and its size.
   int64_t x0, f[4], r[4], pa, pb, pc, tmp, col, chunk, proj[3], band_u, band_t, total;
+  int64_t col_floats;  // the size of col (im2col rows; the direct int8 output conv's scratch)
 };
 ViewDecoderPlan plan_view_decoder(const ModelConfig& cfg, int64_t ch, int64_t band_rows = kViewBandRows);
 // tokens [Hp·Wp][D] (rows ld_tokens apart) → out [H][W][ch]; scratch: plan.total floats, 64-byte aligned.

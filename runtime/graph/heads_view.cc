@@ -40,6 +40,20 @@ void conv3x3_rows(const HeadCtx& ctx, const LinearW& l, const MapRows& in, int s
   }
 }
 
+// The full-resolution output conv straight from the band, without im2col rows (int8 on
+// x86-avx512, heads::conv3x3_s8_direct); false: the caller runs conv3x3_rows. The observer
+// sees the Linear's shape and no rows (x null: they are never made).
+bool direct_conv3x3(const HeadCtx& ctx, const LinearW& l, const MapRows& in, int64_t oy0, int64_t oy1, float* col,
+                    int64_t col_floats, float* out) {
+  if (l.dtype != DType::kI8 || l.in != 9 * in.C) return false;
+  const size_t bytes = static_cast<size_t>(col_floats) * sizeof(float);
+  if (!heads::conv3x3_s8_direct(*ctx.ks, in, static_cast<const int8_t*>(l.data), l.deq, l.wsum, l.b, l.out,
+                                l.in_scale, false, oy0, oy1, col, bytes, out))
+    return false;
+  if (ctx.observer) ctx.observer(ctx.observer_ctx, l.name, nullptr, (oy1 - oy0) * in.W, l.in, l.in);
+  return true;
+}
+
 int64_t down_size(int64_t n) { return (n - 1) / 2 + 1; }  // 3×3, stride 2, padding 1
 
 void conv3x3(const HeadCtx& ctx, const LinearW& l, const float* in, int64_t h, int64_t w, int64_t C, int stride,
@@ -92,7 +106,8 @@ ViewDecoderPlan plan_view_decoder(const ModelConfig& c, int64_t ch, int64_t band
   for (int l = 0; l < 4; ++l) p.r[l] = k.take(p.h[l] * p.w[l] * F);
   p.pa = k.take(s8 * F), p.pb = k.take(s8 * F), p.pc = k.take(s8 * F);
   p.tmp = k.take(a0 * std::max<int64_t>(F, L[0]));
-  p.col = k.take(kHeadRows * 9 * max_of({L[0], L[1], L[2], L[3], F, U2}));
+  p.col_floats = kHeadRows * 9 * max_of({L[0], L[1], L[2], L[3], F, U2});
+  p.col = k.take(p.col_floats);
   p.chunk = k.take(kHeadRows * max_of({L[0], U[0], U[1], U2}));
   int64_t band = 0;
   for (int j = 0; j < 3; ++j) {
@@ -124,7 +139,7 @@ void upsample_stage(const HeadCtx& ctx, const DeblockW& deblock, const LinearW* 
     deblock_rows(ctx, deblock, bu, band, d0, d1, bt, s + P.chunk);
     if (next_w)
       ctx.linear(*next_w, bu + (r0 - a) * W * C, (r1 - r0) * W, C, next + r0 * W * next_w->out, next_w->out);
-    else
+    else if (!direct_conv3x3(ctx, final_w, band, r0, r1, s + P.col, P.col_floats, out + r0 * W * final_w.out))
       conv3x3_rows(ctx, final_w, band, 1, W, r0, r1, false, kern::Act::kNone, s + P.col, out + r0 * W * final_w.out);
   }
 }

@@ -309,6 +309,77 @@ TEST(Heads, OccupancyResampleEveryKernelSetIsBitIdenticalToTheReference) {
   }
 }
 
+// The direct int8 3×3 conv (x86-avx512) is im2col + the scalar int8 Linear bit for bit: every
+// channel count it takes (4 … 64) and two it refuses, 1, 3 and 17 outputs, maps one pixel
+// wide to wider than a vector's pixels with every remainder, one-row maps, a band inside a
+// taller map, ReLU, inputs past the int8 range (clamped) and NaN (0), no bias, and a
+// scratch for one output row at a time. A set without it must say so and write nothing.
+TEST(Heads, DirectInt8ConvIsIm2colAndTheInt8Linear) {
+  struct Case {
+    int64_t C, N, H, W, oy0, oy1, row0;
+  };
+  const Case cases[] = {{16, 3, 6, 17, 0, 6, 0}, {16, 1, 4, 40, 1, 3, 0}, {4, 17, 3, 5, 0, 3, 0},
+                        {8, 3, 5, 9, 2, 5, 1},   {32, 2, 3, 7, 0, 3, 0},  {64, 3, 2, 3, 0, 2, 0},
+                        {16, 3, 1, 1, 0, 1, 0},  {8, 1, 7, 2, 3, 6, 2},   {12, 3, 3, 5, 0, 3, 0},
+                        {128, 2, 3, 3, 0, 3, 0}};
+  const kern::KernelSet* sets[kern::kMaxKernelSets];
+  const int n_sets = kern::available_kernels(sets, kern::kMaxKernelSets);
+  const kern::KernelSet* scalar = kern::scalar_kernels();
+  uint64_t seed = 120;
+  int ran = 0;
+  for (const Case& k : cases)
+    for (bool relu : {false, true})
+      for (bool bias : {true, false}) {
+        const int64_t K = 9 * k.C, band_rows = std::min(k.H, k.oy1 + 1) - k.row0;
+        std::vector<float> map = random_floats(band_rows * k.W * k.C, ++seed);
+        for (float& v : map) v *= 4.0f;  // |x| up to 4 against in_scale 1/64: past ±127, clamped
+        map[0] = NAN;
+        const MapRows in{map.data(), k.row0, band_rows, k.H, k.W, k.C};
+        std::vector<int8_t> w(static_cast<size_t>(k.N * K));
+        SplitMix64 r{++seed};
+        for (int8_t& q : w) q = static_cast<int8_t>(static_cast<int>(r.uniform(-127.0f, 127.99f)));
+        std::vector<float> deq(k.N), b = random_floats(k.N, ++seed);
+        std::vector<int32_t> wsum(k.N);
+        const float in_scale = 1.0f / 64.0f;
+        for (int64_t n = 0; n < k.N; ++n) deq[n] = in_scale * (0.001f + 0.0001f * static_cast<float>(n));
+        ref::weight_row_sums_s8(w.data(), k.N, K, wsum.data());
+        const int64_t px = (k.oy1 - k.oy0) * k.W;
+        std::vector<float> col(static_cast<size_t>(px * K)), want(static_cast<size_t>(px * k.N) + 1, NAN);
+        heads::im2col3x3_f32(in, 1, k.W, k.oy0 * k.W, px, false, col.data());
+        std::vector<uint8_t> pack(kern::linear_pack_bytes(K) + 64);
+        void* pk = pack.data() + (64 - reinterpret_cast<uintptr_t>(pack.data()) % 64) % 64;
+        scalar->linear_s8(col.data(), px, K, K, in_scale, w.data(), deq.data(), wsum.data(), bias ? b.data() : nullptr,
+                          k.N, want.data(), k.N, relu ? kern::Act::kRelu : kern::Act::kNone, nullptr, 0.0f, pk);
+        for (int s = 0; s < n_sets; ++s) {
+          const size_t bytes = heads::conv3x3_s8_direct_bytes(*sets[s], k.W, k.C, k.N, 1);
+          const bool takes = k.C >= 4 && k.C <= 64 && 64 % k.C == 0 && sets[s] == kern::avx512_kernels();
+          EXPECT_EQ(bytes > 0, takes) << sets[s]->name << " C " << k.C;
+          for (size_t have : {bytes, bytes + 100000, bytes > 0 ? bytes - 1 : 100000}) {
+            std::vector<uint8_t> scratch(have + 1);
+            std::vector<float> got(want.size(), NAN);
+            const bool ran_here = heads::conv3x3_s8_direct(*sets[s], in, w.data(), deq.data(), wsum.data(),
+                                                            bias ? b.data() : nullptr, k.N, in_scale, relu, k.oy0,
+                                                            k.oy1, scratch.data() + 1, have, got.data());
+            const std::string what = std::string(sets[s]->name) + " C " + std::to_string(k.C) + " N " +
+                                     std::to_string(k.N) + " W " + std::to_string(k.W) + " scratch " +
+                                     std::to_string(have);
+            ASSERT_EQ(ran_here, takes && have >= bytes) << what;
+            if (!ran_here) {
+              for (float v : got) ASSERT_TRUE(std::isnan(v)) << "wrote although it did not run, " << what;
+              continue;
+            }
+            ++ran;
+            ASSERT_EQ(0, std::memcmp(got.data(), want.data(), want.size() * sizeof(float))) << what;
+          }
+        }
+      }
+  bool has_avx512 = false;  // where the set runs, the fast path must have run
+  for (int s = 0; s < n_sets; ++s) has_avx512 = has_avx512 || (sets[s] == kern::avx512_kernels() && sets[s]);
+  if (has_avx512) {
+    EXPECT_GT(ran, 0);
+  }
+}
+
 // Seeded weights of a config, bound by name without a model file.
 class SeededBinder final : public WeightBinder {
  public:

@@ -10,9 +10,14 @@
 //                          moves values, so it is exact too.
 //   bilinear_blend_row_f32 the bilinear resize's blend of four source pixels: the
 //                          reference's products and adds in its order, no FMA.
+//   conv3x3_s8_rows        an int8 3×3 conv (stride 1) of a narrow map (C divides 64)
+//                          without im2col: the band quantised once, 64 / C pixels per
+//                          vpdpbusd; integer sums, so exact against im2col + linear_s8.
 //   trilinear_column_f32   the occupancy resampling's blend of eight corners for a column
 //                          of voxels, 16 classes per vector; the same, so exact.
 #include "runtime/kernels/x86/avx512_common.h"
+
+#include <cstring>
 
 #include "runtime/kernels/x86/kernels_x86.h"
 
@@ -214,6 +219,99 @@ void trilinear_column_f32(const float* const cell[4], const float wxy[4], const 
       _mm512_mask_storeu_ps(o + k, m, acc);
     }
   }
+}
+
+namespace {
+// After it, every dword lane of a pixel's group of `lanes` (1, 2, 4, 8 or 16) holds the
+// group's sum: butterfly steps over adjacent dwords, 64-bit pairs, 128- and 256-bit halves.
+__m512i sum_pixel_lanes(__m512i v, int64_t lanes) {
+  if (lanes >= 2) v = _mm512_add_epi32(v, _mm512_shuffle_epi32(v, _MM_PERM_CDAB));
+  if (lanes >= 4) v = _mm512_add_epi32(v, _mm512_shuffle_epi32(v, _MM_PERM_BADC));
+  if (lanes >= 8) v = _mm512_add_epi32(v, _mm512_shuffle_i32x4(v, v, _MM_SHUFFLE(2, 3, 0, 1)));
+  if (lanes >= 16) v = _mm512_add_epi32(v, _mm512_shuffle_i32x4(v, v, _MM_SHUFFLE(1, 0, 3, 2)));
+  return v;
+}
+
+// The first lane of each group of `lanes`.
+__mmask16 group_heads(int64_t lanes) {
+  uint32_t m = 0;
+  for (int64_t l = 0; l < 16; l += lanes) m |= 1u << l;
+  return static_cast<__mmask16>(m);
+}
+
+// Weights as vpdpbusd's signed operand: wv[(n·9 + t)·64 + p·C + c] = w[n][c·9 + t] for each
+// of the vector's 64 / C pixel slots p.
+void pack_conv_taps(const int8_t* w, int64_t N, int64_t C, int8_t* wv) {
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t t = 0; t < 9; ++t)
+      for (int64_t b = 0; b < 64; ++b) wv[(n * 9 + t) * 64 + b] = w[n * 9 * C + (b % C) * 9 + t];
+}
+
+// Input rows y0 − 1 … y0 + rows of the band, as u8 (q + 128) with a border of 128 (q = 0):
+// u[r][1 + x] is pixel x of row y0 − 1 + r, rows outside the map all 128.
+void quantize_band_u8(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, float inv, int64_t y0,
+                      int64_t rows, int64_t wpad, uint8_t* u) {
+  for (int64_t r = 0; r < rows + 2; ++r) {
+    const int64_t y = y0 - 1 + r;
+    uint8_t* dst = u + r * wpad * C;
+    std::memset(dst, 128, static_cast<size_t>(wpad * C));
+    if (y >= 0 && y < H) pack_rows_s8(in + (y - row0) * W * C, 1, W * C, W * C, 0, inv, dst + C);
+  }
+}
+
+// One output row: 64 / C pixels per step, their nine taps' bytes loaded once for every output.
+void conv_row_s8(const uint8_t* const r[3], int64_t W, int64_t C, const int8_t* wv, const float* deq,
+                 const int32_t* wsum, const float* bias, int64_t N, bool relu, float* o) {
+  const int64_t ppv = 64 / C, lanes = C / 4;
+  const __mmask16 heads = group_heads(lanes);
+  alignas(64) float y[16];
+  for (int64_t x0 = 0; x0 < W; x0 += ppv) {
+    __m512i d[9];
+    for (int64_t ky = 0; ky < 3; ++ky)
+      for (int64_t kx = 0; kx < 3; ++kx) d[ky * 3 + kx] = _mm512_loadu_si512(r[ky] + (x0 + kx) * C);
+    const int64_t np = W - x0 < ppv ? W - x0 : ppv;
+    for (int64_t n = 0; n < N; ++n) {
+      __m512i acc = _mm512_setzero_si512();
+      for (int64_t t = 0; t < 9; ++t) acc = _mm512_dpbusd_epi32(acc, d[t], _mm512_load_si512(wv + (n * 9 + t) * 64));
+      __m512i sum = _mm512_maskz_compress_epi32(heads, sum_pixel_lanes(acc, lanes));
+      sum = _mm512_sub_epi32(sum, _mm512_set1_epi32(128 * wsum[n]));  // undo the +128 of the inputs
+      __m512 v = _mm512_fmadd_ps(_mm512_cvtepi32_ps(sum), _mm512_set1_ps(deq[n]), _mm512_set1_ps(bias ? bias[n] : 0.0f));
+      if (relu) v = _mm512_max_ps(v, _mm512_setzero_ps());  // NaN → 0, as v > 0 ? v : 0
+      _mm512_store_ps(y, v);
+      for (int64_t p = 0; p < np; ++p) o[(x0 + p) * N + n] = y[p];
+    }
+  }
+}
+}  // namespace
+
+size_t conv3x3_s8_scratch_bytes(int64_t W, int64_t C, int64_t N, int64_t out_rows) {
+  const int64_t wpad = (W + 64 / C - 1) / (64 / C) * (64 / C) + 2;
+  return static_cast<size_t>(64 + N * 9 * 64 + (out_rows + 2) * wpad * C);
+}
+
+bool conv3x3_s8_rows(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const int8_t* w,
+                     const float* deq, const int32_t* wsum, const float* bias, int64_t N, float in_scale, bool relu,
+                     int64_t oy0, int64_t oy1, void* scratch, size_t bytes, float* out) {
+  if (C < 4 || C > 64 || 64 % C != 0 || N <= 0) return false;
+  const int64_t ppv = 64 / C, wpad = (W + ppv - 1) / ppv * ppv + 2;
+  const size_t fixed = conv3x3_s8_scratch_bytes(W, C, N, 0) - static_cast<size_t>(2 * wpad * C);
+  const size_t row_bytes = static_cast<size_t>(wpad * C);
+  if (bytes < fixed + 3 * row_bytes) return false;  // not even one output row's three input rows
+  const int64_t band = static_cast<int64_t>((bytes - fixed) / row_bytes) - 2;
+  int8_t* wv = reinterpret_cast<int8_t*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
+  uint8_t* u = reinterpret_cast<uint8_t*>(wv + N * 9 * 64);
+  pack_conv_taps(w, N, C, wv);
+  const float inv = 1.0f / in_scale;  // as the int8 Linear quantises its input
+  for (int64_t b0 = oy0; b0 < oy1; b0 += band) {
+    const int64_t nb = oy1 - b0 < band ? oy1 - b0 : band;
+    quantize_band_u8(in, row0, H, W, C, inv, b0, nb, wpad, u);
+    for (int64_t oy = b0; oy < b0 + nb; ++oy) {
+      const uint8_t* r[3];
+      for (int64_t ky = 0; ky < 3; ++ky) r[ky] = u + (oy - b0 + ky) * wpad * C;
+      conv_row_s8(r, W, C, wv, deq, wsum, bias, N, relu, out + (oy - oy0) * W * N);
+    }
+  }
+  return true;
 }
 
 }  // namespace avx512

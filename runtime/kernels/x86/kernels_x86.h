@@ -67,6 +67,15 @@ void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t 
 void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const int64_t* x0, const int64_t* x1,
                             const float* w00, const float* w01, const float* w10, const float* w11, int64_t n,
                             float* out);
+// An int8 3×3 conv, stride 1, padding 1, of output rows [oy0, oy1) of a band (rows [row0, …)
+// of an [H][W][C] map; C a multiple of 4 that divides 64) into out [rows][W][N]: exactly
+// im2col (heads::im2col3x3_f32) followed by linear_s8 with the [N][C·9] weights w, deq,
+// wsum and in_scale of an int8 Linear (heads_avx512.cc). False, with nothing written, when
+// C does not fit or `bytes` of scratch cannot hold conv3x3_s8_scratch_bytes(W, C, N, 1).
+size_t conv3x3_s8_scratch_bytes(int64_t W, int64_t C, int64_t N, int64_t out_rows);
+bool conv3x3_s8_rows(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const int8_t* w,
+                     const float* deq, const int32_t* wsum, const float* bias, int64_t N, float in_scale, bool relu,
+                     int64_t oy0, int64_t oy1, void* scratch, size_t bytes, float* out);
 // The Z voxels of one (x, y) column of the occupancy resampling (heads::resample_occupancy_rows
 // finds the corners): out[iz][k] = Σ over the (y, x) corners i and z corners c, in that
 // order, of (wxy[i]·(c ? zl : 1 − zl)[iz])·cell[i][z_c[iz]·K + k], each product rounded and
