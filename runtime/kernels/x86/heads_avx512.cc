@@ -77,18 +77,26 @@ __m512 checked_pixel(const Slab& s, const TapRows& r, int64_t W, int64_t C, int6
 
 // kPixels neighbouring output pixels from x on, none at a row's end: their sums are
 // independent chains, so the adds' latency is hidden (one pixel's nine adds are a chain).
+// Four named accumulators, not an array: GCC kept an array's in memory, and each add then
+// waited on the store before it.
 constexpr int64_t kPixels = 4;
 void inner_pixels(const Slab& s, const TapRows& r, int64_t C, int64_t x, float* o) {
-  __m512 acc[kPixels];
-  for (int64_t p = 0; p < kPixels; ++p) acc[p] = s.b;
-  for (int i = 0; i < r.n; ++i)
-    for (int dx = 0; dx < 3; ++dx) {
-      const __m512 w = s.w[r.dy[i] * 3 + dx];
-      const float* src = r.row[i] + (x + dx - 1) * C;
-      for (int64_t p = 0; p < kPixels; ++p)
-        acc[p] = _mm512_add_ps(acc[p], product(w, _mm512_maskz_loadu_ps(s.m, src + p * C)));
+  __m512 a0 = s.b, a1 = s.b, a2 = s.b, a3 = s.b;
+  for (int i = 0; i < r.n; ++i) {
+    const float* src = r.row[i] + (x - 1) * C;
+    const __m512* w = s.w + r.dy[i] * 3;
+    for (int dx = 0; dx < 3; ++dx, src += C) {
+      const __m512 wv = w[dx];
+      a0 = _mm512_add_ps(a0, product(wv, _mm512_maskz_loadu_ps(s.m, src)));
+      a1 = _mm512_add_ps(a1, product(wv, _mm512_maskz_loadu_ps(s.m, src + C)));
+      a2 = _mm512_add_ps(a2, product(wv, _mm512_maskz_loadu_ps(s.m, src + 2 * C)));
+      a3 = _mm512_add_ps(a3, product(wv, _mm512_maskz_loadu_ps(s.m, src + 3 * C)));
     }
-  for (int64_t p = 0; p < kPixels; ++p) _mm512_mask_storeu_ps(o + p * C, s.m, acc[p]);
+  }
+  _mm512_mask_storeu_ps(o, s.m, a0);
+  _mm512_mask_storeu_ps(o + C, s.m, a1);
+  _mm512_mask_storeu_ps(o + 2 * C, s.m, a2);
+  _mm512_mask_storeu_ps(o + 3 * C, s.m, a3);
 }
 
 // Output row y of one slab; o: the row's output at the slab's first channel.
