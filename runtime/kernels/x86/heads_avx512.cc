@@ -267,27 +267,47 @@ void quantize_band_u8(const float* in, int64_t row0, int64_t H, int64_t W, int64
   }
 }
 
+// Outputs n0 … n0 + NB − 1 of a step's pixels: NB independent sums over the nine taps (one
+// output's nine vpdpbusd are a chain), then the int8 Linear's epilogue for each.
+template <int NB>
+void conv_outputs_s8(const __m512i d[9], const int8_t* wv, const float* deq, const int32_t* wsum, const float* bias,
+                     int64_t N, int64_t n0, int64_t lanes, __mmask16 heads, bool relu, int64_t np, float* o) {
+  __m512i acc[NB];
+#pragma GCC unroll 4
+  for (int j = 0; j < NB; ++j) acc[j] = _mm512_setzero_si512();
+#pragma GCC unroll 9
+  for (int t = 0; t < 9; ++t)
+#pragma GCC unroll 4
+    for (int j = 0; j < NB; ++j)
+      acc[j] = _mm512_dpbusd_epi32(acc[j], d[t], _mm512_load_si512(wv + ((n0 + j) * 9 + t) * 64));
+  alignas(64) float y[16];
+  for (int j = 0; j < NB; ++j) {
+    const int64_t n = n0 + j;
+    __m512i sum = _mm512_maskz_compress_epi32(heads, sum_pixel_lanes(acc[j], lanes));
+    sum = _mm512_sub_epi32(sum, _mm512_set1_epi32(128 * wsum[n]));  // undo the +128 of the inputs
+    __m512 v = _mm512_fmadd_ps(_mm512_cvtepi32_ps(sum), _mm512_set1_ps(deq[n]), _mm512_set1_ps(bias ? bias[n] : 0.0f));
+    if (relu) v = _mm512_max_ps(v, _mm512_setzero_ps());  // NaN → 0, as v > 0 ? v : 0
+    _mm512_store_ps(y, v);
+    for (int64_t p = 0; p < np; ++p) o[p * N + n] = y[p];
+  }
+}
+
 // One output row: 64 / C pixels per step, their nine taps' bytes loaded once for every output.
 void conv_row_s8(const uint8_t* const r[3], int64_t W, int64_t C, const int8_t* wv, const float* deq,
                  const int32_t* wsum, const float* bias, int64_t N, bool relu, float* o) {
   const int64_t ppv = 64 / C, lanes = C / 4;
   const __mmask16 heads = group_heads(lanes);
-  alignas(64) float y[16];
   for (int64_t x0 = 0; x0 < W; x0 += ppv) {
     __m512i d[9];
     for (int64_t ky = 0; ky < 3; ++ky)
       for (int64_t kx = 0; kx < 3; ++kx) d[ky * 3 + kx] = _mm512_loadu_si512(r[ky] + (x0 + kx) * C);
     const int64_t np = W - x0 < ppv ? W - x0 : ppv;
-    for (int64_t n = 0; n < N; ++n) {
-      __m512i acc = _mm512_setzero_si512();
-      for (int64_t t = 0; t < 9; ++t) acc = _mm512_dpbusd_epi32(acc, d[t], _mm512_load_si512(wv + (n * 9 + t) * 64));
-      __m512i sum = _mm512_maskz_compress_epi32(heads, sum_pixel_lanes(acc, lanes));
-      sum = _mm512_sub_epi32(sum, _mm512_set1_epi32(128 * wsum[n]));  // undo the +128 of the inputs
-      __m512 v = _mm512_fmadd_ps(_mm512_cvtepi32_ps(sum), _mm512_set1_ps(deq[n]), _mm512_set1_ps(bias ? bias[n] : 0.0f));
-      if (relu) v = _mm512_max_ps(v, _mm512_setzero_ps());  // NaN → 0, as v > 0 ? v : 0
-      _mm512_store_ps(y, v);
-      for (int64_t p = 0; p < np; ++p) o[(x0 + p) * N + n] = y[p];
-    }
+    float* op = o + x0 * N;
+    int64_t n = 0;
+    for (; n + 4 <= N; n += 4) conv_outputs_s8<4>(d, wv, deq, wsum, bias, N, n, lanes, heads, relu, np, op);
+    if (N - n == 3) conv_outputs_s8<3>(d, wv, deq, wsum, bias, N, n, lanes, heads, relu, np, op);
+    if (N - n == 2) conv_outputs_s8<2>(d, wv, deq, wsum, bias, N, n, lanes, heads, relu, np, op);
+    if (N - n == 1) conv_outputs_s8<1>(d, wv, deq, wsum, bias, N, n, lanes, heads, relu, np, op);
   }
 }
 }  // namespace
