@@ -193,6 +193,43 @@ TEST(KernelBranches, SoftmaxOnLargeAndMaskedScores) {
       }
 }
 
+// Short rows end to end (ld = n: the deformable attentions' weights, rows of 4 and 32), which
+// x86-avx512 packs 16 / n to a vector: the same bits as the same rows apart (ld = n + 3, one
+// row at a time), for every row count around the packing (whole vectors and a tail), the
+// extreme and masked rows above, and within the reference's tolerance.
+TEST(KernelBranches, SoftmaxOfContiguousShortRowsEqualsThemApart) {
+  FAST_OR_SKIP(sets);
+  SplitMix64 r{45};
+  for (const kern::KernelSet* ks : sets)
+    for (int64_t n : {1, 2, 3, 4, 8, 16, 32})
+      for (int64_t rows : {1, 3, 4, 5, 8, 9, 17, 40})
+        for (float scale : {1.0f, 0.17f}) {
+          const int64_t ld = n + 3;
+          const std::vector<float> apart = extreme_rows(&r, rows, n, ld);
+          std::vector<float> joined(static_cast<size_t>(rows * n) + 1, 12345.0f);
+          for (int64_t i = 0; i < rows; ++i)
+            for (int64_t j = 0; j < n; ++j) joined[static_cast<size_t>(i * n + j)] = apart[static_cast<size_t>(i * ld + j)];
+          std::vector<float> a = apart, b = joined, c = joined;
+          ks->softmax_f32(a.data(), rows, n, ld, scale);
+          ks->softmax_f32(b.data(), rows, n, n, scale);
+          kern::scalar_kernels()->softmax_f32(c.data(), rows, n, n, scale);
+          for (int64_t i = 0; i < rows; ++i)
+            for (int64_t j = 0; j < n; ++j) {
+              const float got = b[static_cast<size_t>(i * n + j)], want = c[static_cast<size_t>(i * n + j)];
+              ASSERT_EQ(std::memcmp(&got, &a[static_cast<size_t>(i * ld + j)], sizeof got), 0)
+                  << ks->name << " n " << n << " rows " << rows << " row " << i << " scale " << scale;
+              float mx = 0.0f;  // the tolerance of SoftmaxOnLargeAndMaskedScores
+              for (int64_t k = 0; k < n; ++k) {
+                const float v = std::fabs(joined[static_cast<size_t>(i * n + k)] * scale);
+                if (std::isfinite(v)) mx = std::max(mx, v);
+              }
+              const double rel = 2e-6 + (scale == 1.0f ? 0.0 : 2.0 * mx * 0x1p-24);
+              ASSERT_NEAR(got, want, rel * want + 1e-9) << ks->name << " n " << n << " row " << i;
+            }
+          ASSERT_EQ(b.back(), 12345.0f) << ks->name << " wrote past the rows";
+        }
+}
+
 TEST(KernelBranches, ExpRowsOnLargeAndMaskedScores) {
   FAST_OR_SKIP(sets);
   SplitMix64 r{43};

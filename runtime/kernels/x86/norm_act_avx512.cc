@@ -34,8 +34,40 @@ inline __m512 erf_ps(__m512 x) {
 
 }  // namespace
 
+namespace {
+// Rows of n ∈ {2, 4, 8} end to end (ld = n), 16 / n of them per vector: each row's maximum
+// and sum by butterflies inside its lanes. The sum adds in _mm512_reduce_add_ps's order
+// (halves, pairs, neighbours), so every row gets the bits the loop in softmax_f32 gives it.
+// (That loop spent 38 ns on a row of 4, the deformable attentions' case: two reductions and a
+// masked store that the next row's load waits on.) Returns how many rows it did.
+int64_t softmax_packed_rows(float* x, int64_t rows, int64_t n, __m512 sc) {
+  const int64_t per = 16 / n, vecs = rows / per;
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512i first = _mm512_and_si512(lane, _mm512_set1_epi32(static_cast<int32_t>(~(n - 1))));  // its row's lane 0
+  for (int64_t v = 0; v < vecs; ++v) {
+    float* p = x + 16 * v;
+    const __m512 xv = _mm512_loadu_ps(p);
+    __m512 m = _mm512_mul_ps(xv, sc);
+    if (n >= 8) m = _mm512_max_ps(m, _mm512_shuffle_f32x4(m, m, _MM_SHUFFLE(2, 3, 0, 1)));
+    if (n >= 4) m = _mm512_max_ps(m, _mm512_permute_ps(m, 0x4E));
+    m = _mm512_permutexvar_ps(first, _mm512_max_ps(m, _mm512_permute_ps(m, 0xB1)));  // one value per row
+    const __m512 e = exp_ps(_mm512_fmsub_ps(xv, sc, m));
+    __m512 sum = e;
+    if (n >= 8) sum = _mm512_add_ps(sum, _mm512_shuffle_f32x4(sum, sum, _MM_SHUFFLE(2, 3, 0, 1)));
+    if (n >= 4) sum = _mm512_add_ps(sum, _mm512_permute_ps(sum, 0x4E));
+    sum = _mm512_add_ps(sum, _mm512_permute_ps(sum, 0xB1));
+    _mm512_storeu_ps(p, _mm512_mul_ps(e, _mm512_div_ps(_mm512_set1_ps(1.0f), sum)));
+  }
+  return vecs * per;
+}
+}  // namespace
+
 void softmax_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
   const __m512 sc = _mm512_set1_ps(scale);
+  if (ld == n && (n == 2 || n == 4 || n == 8)) {
+    const int64_t done = softmax_packed_rows(x, rows, n, sc);
+    x += done * ld, rows -= done;
+  }
   for (int64_t r = 0; r < rows; ++r) {
     float* xr = x + r * ld;
     // The maximum of x·scale over the row's lanes only (a padding lane would be −inf·scale,
