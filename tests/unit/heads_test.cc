@@ -90,7 +90,7 @@ TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
                         {8, 6, 128, 3, 7, 2, true},   {4, 4, 20, 2, 2, 0, true},   {1, 1, 48, 0, 1, 0, false},
                         // rows wide enough for runs of whole inner pixels, with every remainder
                         {4, 37, 16, 0, 4, 0, true},   {3, 23, 32, 1, 3, 0, true},  {2, 10, 16, 0, 2, 0, true},
-                        {5, 11, 48, 0, 5, 1, false},  {3, 12, 8, 0, 3, 0, true},   {2, 2, 16, 0, 2, 0, true}};
+                        {5, 11, 48, 2, 5, 1, false},  {3, 12, 8, 0, 3, 0, true},   {2, 2, 16, 0, 2, 0, true}};
   uint64_t seed = 40;
   for (const Case& k : cases) {
     const int64_t band_rows = k.H - k.row0;  // the band holds rows [row0, H)

@@ -214,7 +214,7 @@ void trilinear_column_f32(const float* const cell[4], const float wxy[4], const 
   for (int64_t iz = 0; iz < Z; ++iz) {
     const float lz = zl[iz];
     const int64_t off[2] = {static_cast<int64_t>(z0[iz]) * K, static_cast<int64_t>(z1[iz]) * K};
-    __m512 wt[8];  // corner 2c + ... : the reference's (a, b, c) order, c innermost
+    __m512 wt[8];  // wt[2i + c]: (y, x) corner i's weight times z corner c's, in the reference's order
     for (int i = 0; i < 4; ++i)
       for (int c = 0; c < 2; ++c) wt[2 * i + c] = _mm512_set1_ps(wxy[i] * (c ? lz : 1.0f - lz));
     float* o = out + iz * K;
