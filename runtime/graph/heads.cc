@@ -81,8 +81,7 @@ bool conv3x3_s8_direct(const kern::KernelSet& ks, const MapRows& in, const int8_
 
 size_t conv3x3_s8_direct_bytes(const kern::KernelSet& ks, int64_t W, int64_t C, int64_t N, int64_t out_rows) {
 #if defined(__x86_64__)
-  if (&ks == kern::avx512_kernels() && C >= 4 && C <= 64 && 64 % C == 0)
-    return kern::avx512::conv3x3_s8_scratch_bytes(W, C, N, out_rows);
+  if (&ks == kern::avx512_kernels()) return kern::avx512::conv3x3_s8_scratch_bytes(W, C, N, out_rows);
 #endif
   (void)ks, (void)W, (void)C, (void)N, (void)out_rows;
   return 0;

@@ -374,7 +374,7 @@ TEST(Heads, DirectInt8ConvIsIm2colAndTheInt8Linear) {
         }
       }
   bool has_avx512 = false;  // where the set runs, the fast path must have run
-  for (int s = 0; s < n_sets; ++s) has_avx512 = has_avx512 || (sets[s] == kern::avx512_kernels() && sets[s]);
+  for (int s = 0; s < n_sets; ++s) has_avx512 = has_avx512 || sets[s] == kern::avx512_kernels();
   if (has_avx512) {
     EXPECT_GT(ran, 0);
   }

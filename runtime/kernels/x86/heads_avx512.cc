@@ -258,11 +258,11 @@ void pack_conv_taps(const int8_t* w, int64_t N, int64_t C, int8_t* wv) {
 // Input rows y0 − 1 … y0 + rows of the band, as u8 (q + 128) with a border of 128 (q = 0):
 // u[r][1 + x] is pixel x of row y0 − 1 + r, rows outside the map all 128.
 void quantize_band_u8(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, float inv, int64_t y0,
-                      int64_t rows, int64_t wpad, uint8_t* u) {
+                      int64_t rows, int64_t row_bytes, uint8_t* u) {
   for (int64_t r = 0; r < rows + 2; ++r) {
     const int64_t y = y0 - 1 + r;
-    uint8_t* dst = u + r * wpad * C;
-    std::memset(dst, 128, static_cast<size_t>(wpad * C));
+    uint8_t* dst = u + r * row_bytes;
+    std::memset(dst, 128, static_cast<size_t>(row_bytes));
     if (y >= 0 && y < H) pack_rows_s8(in + (y - row0) * W * C, 1, W * C, W * C, 0, inv, dst + C);
   }
 }
@@ -312,30 +312,36 @@ void conv_row_s8(const uint8_t* const r[3], int64_t W, int64_t C, const int8_t* 
 }
 }  // namespace
 
+namespace {
+bool takes_channels(int64_t C) { return C >= 4 && C <= 64 && 64 % C == 0; }
+// A u8 band row: the pixels rounded up to whole vectors, and the border pixel on each side.
+int64_t band_row_bytes(int64_t W, int64_t C) { return ((W + 64 / C - 1) / (64 / C) * (64 / C) + 2) * C; }
+// The alignment slack and the packed taps, before the band.
+size_t taps_bytes(int64_t N) { return static_cast<size_t>(64 + N * 9 * 64); }
+}  // namespace
+
 size_t conv3x3_s8_scratch_bytes(int64_t W, int64_t C, int64_t N, int64_t out_rows) {
-  const int64_t wpad = (W + 64 / C - 1) / (64 / C) * (64 / C) + 2;
-  return static_cast<size_t>(64 + N * 9 * 64 + (out_rows + 2) * wpad * C);
+  if (!takes_channels(C) || N <= 0) return 0;
+  return taps_bytes(N) + static_cast<size_t>((out_rows + 2) * band_row_bytes(W, C));
 }
 
 bool conv3x3_s8_rows(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const int8_t* w,
                      const float* deq, const int32_t* wsum, const float* bias, int64_t N, float in_scale, bool relu,
                      int64_t oy0, int64_t oy1, void* scratch, size_t bytes, float* out) {
-  if (C < 4 || C > 64 || 64 % C != 0 || N <= 0) return false;
-  const int64_t ppv = 64 / C, wpad = (W + ppv - 1) / ppv * ppv + 2;
-  const size_t fixed = conv3x3_s8_scratch_bytes(W, C, N, 0) - static_cast<size_t>(2 * wpad * C);
-  const size_t row_bytes = static_cast<size_t>(wpad * C);
-  if (bytes < fixed + 3 * row_bytes) return false;  // not even one output row's three input rows
-  const int64_t band = static_cast<int64_t>((bytes - fixed) / row_bytes) - 2;
+  const size_t one_row = conv3x3_s8_scratch_bytes(W, C, N, 1);
+  if (one_row == 0 || bytes < one_row) return false;  // a shape it does not take, or not one row's scratch
+  const int64_t row_bytes = band_row_bytes(W, C);
+  const int64_t band = static_cast<int64_t>((bytes - taps_bytes(N)) / static_cast<size_t>(row_bytes)) - 2;
   int8_t* wv = reinterpret_cast<int8_t*>((reinterpret_cast<uintptr_t>(scratch) + 63) / 64 * 64);
   uint8_t* u = reinterpret_cast<uint8_t*>(wv + N * 9 * 64);
   pack_conv_taps(w, N, C, wv);
   const float inv = 1.0f / in_scale;  // as the int8 Linear quantises its input
   for (int64_t b0 = oy0; b0 < oy1; b0 += band) {
     const int64_t nb = oy1 - b0 < band ? oy1 - b0 : band;
-    quantize_band_u8(in, row0, H, W, C, inv, b0, nb, wpad, u);
+    quantize_band_u8(in, row0, H, W, C, inv, b0, nb, row_bytes, u);
     for (int64_t oy = b0; oy < b0 + nb; ++oy) {
       const uint8_t* r[3];
-      for (int64_t ky = 0; ky < 3; ++ky) r[ky] = u + (oy - b0 + ky) * wpad * C;
+      for (int64_t ky = 0; ky < 3; ++ky) r[ky] = u + (oy - b0 + ky) * row_bytes;
       conv_row_s8(r, W, C, wv, deq, wsum, bias, N, relu, out + (oy - oy0) * W * N);
     }
   }

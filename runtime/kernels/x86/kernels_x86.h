@@ -71,7 +71,8 @@ void bilinear_blend_row_f32(const float* r0, const float* r1, int64_t C, const i
 // of an [H][W][C] map; C a multiple of 4 that divides 64) into out [rows][W][N]: exactly
 // im2col (heads::im2col3x3_f32) followed by linear_s8 with the [N][C·9] weights w, deq,
 // wsum and in_scale of an int8 Linear (heads_avx512.cc). False, with nothing written, when
-// C does not fit or `bytes` of scratch cannot hold conv3x3_s8_scratch_bytes(W, C, N, 1).
+// C does not fit or `bytes` of scratch cannot hold conv3x3_s8_scratch_bytes(W, C, N, 1)
+// (which is 0 for a C it does not take).
 size_t conv3x3_s8_scratch_bytes(int64_t W, int64_t C, int64_t N, int64_t out_rows);
 bool conv3x3_s8_rows(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const int8_t* w,
                      const float* deq, const int32_t* wsum, const float* bias, int64_t N, float in_scale, bool relu,
