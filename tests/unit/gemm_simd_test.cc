@@ -313,16 +313,22 @@ TEST(GemmSimd, AttentionMatchesReferenceHead) {
 }
 
 // Row quantisation: bit-exact, incl. tails, an all-zero row, NaN and infinity; q = null.
+// Row counts below, at and past the 16 rows the vector sets fold together, with the special
+// rows in the first block and again in the last one.
 TEST(GemmSimd, QuantizeRowsS8MatchesReferenceBitExactly) {
   SplitMix64 r{7};
   FAST_SETS_OR_SKIP(sets);
   for (const kern::KernelSet* ks : sets)
+    for (int64_t rows : {5, 16, 37})
     for (int64_t n : {1, 5, 16, 17, 64, 70, 704}) {
-      const int64_t rows = 5, ld = n + 3;
+      const int64_t ld = n + 3;
       auto x = rnd(&r, rows * ld, -3.0f, 3.0f);
-      for (int64_t i = 0; i < n; ++i) x[1 * ld + i] = 0.0f;  // row 1 all zero: scale 0, q 0
-      x[2 * ld + n / 2] = NAN;                               // ignored by the max, quantised to 0
-      x[3 * ld] = INFINITY;                                  // scale inf: every finite q is 0
+      for (int64_t b : {int64_t{0}, rows - 4}) {
+        for (int64_t i = 0; i < n; ++i) x[(b + 1) * ld + i] = 0.0f;  // an all-zero row: scale 0, q 0
+        x[(b + 2) * ld + n / 2] = NAN;                               // ignored by the max, quantised to 0
+        x[(b + 3) * ld] = INFINITY;                                  // scale inf: every finite q is 0
+      }
+      x[(rows - 1) * ld + n - 1] = -1e30f;  // the largest magnitude last in its row, negative
       std::vector<int8_t> q0(rows * n, 9), q1(rows * n, 9);
       std::vector<float> s0(rows), s1(rows), s2(rows);
       ref::quantize_rows_s8(x.data(), rows, n, ld, q0.data(), n, s0.data());

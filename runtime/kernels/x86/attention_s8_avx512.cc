@@ -195,15 +195,42 @@ void scatter_key_row(int64_t j, const FusedS8Layout& l) {
   for (int64_t g = 0; g < G; ++g) std::memcpy(dst + g * 64, l.krow + 4 * g, 4);
 }
 
-// Keys per row (quantize_rows_s8), each row's 4-byte groups scattered into its panel;
-// then their sums (key_sums).
+// Channels c0 .. c0 + 63 of one key row quantised (4 × 16 bytes; 0 past hd and in the
+// lanes a zero mask leaves out).
+inline __m512i key_chunk_s8(const float* row, int64_t left, __m512 inv, bool live) {
+  __m512i v = _mm512_setzero_si512();
+#pragma GCC unroll 4
+  for (int t = 0; t < 4; ++t)
+    v = _mm512_inserti32x4(v, quant16(row + 16 * t, inv, live ? mask16(left - 16 * t) : 0), t);
+  return v;
+}
+
+// Keys per row (ref::quantize_rows_s8: scale max|k| / 127), a panel of 16 at a time: their
+// maxima together (row_abs_max16), then per 64 channels the 16 quantised rows transposed as
+// 32-bit groups in registers, which is the panel's [group][16 keys][4 d] order; then the
+// sums (key_sums). Keys past nk in the last panel are 0 with scale 0: their score lanes are
+// masked out of the row maximum and their probabilities are 0.
 void pack_keys(const float* k, int64_t ldk, int64_t nk, int64_t hd, const FusedS8Layout& l) {
-  // The last panel's keys past nk stay as the scratch holds them: their score lanes are
-  // masked out of the row maximum and their probabilities are 0.
-  std::memset(l.krow, 0, static_cast<size_t>(l.hd4));  // d past hd: 0 (the u8 queries there are 128)
-  for (int64_t j = 0; j < nk; ++j) {
-    quantize_rows_s8(k + j * ldk, 1, hd, ldk, reinterpret_cast<int8_t*>(l.krow), l.hd4, l.sk + j);
-    scatter_key_row(j, l);
+  const int64_t G = l.hd4 / 4;
+  for (int64_t j0 = 0; j0 < l.nk16; j0 += 16) {
+    const int64_t live = nk - j0 < 16 ? nk - j0 : 16;
+    const float* rows = k + j0 * ldk;
+    const __m512 mx = row_abs_max16(rows, live, hd, ldk);
+    const __m512 sc = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
+    _mm512_store_ps(l.sk + j0, sc);
+    alignas(64) float inv[16];
+    _mm512_store_ps(inv, _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ),
+                                             _mm512_set1_ps(1.0f), sc));
+    int8_t* panel = l.kp + (j0 / 16) * G * 64;
+    for (int64_t c0 = 0; c0 < hd; c0 += 64) {
+      __m512 r[16];
+#pragma GCC unroll 16
+      for (int i = 0; i < 16; ++i)
+        r[i] = _mm512_castsi512_ps(key_chunk_s8(rows + i * ldk + c0, hd - c0, _mm512_set1_ps(inv[i]), i < live));
+      transpose16(r);  // r[g]: group c0/4 + g of the 16 keys
+      const int64_t groups = G - c0 / 4 < 16 ? G - c0 / 4 : 16;
+      for (int64_t g = 0; g < groups; ++g) _mm512_store_ps(reinterpret_cast<float*>(panel + (c0 / 4 + g) * 64), r[g]);
+    }
   }
   key_sums(l);
 }

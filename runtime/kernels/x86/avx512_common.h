@@ -71,6 +71,42 @@ inline __m128i quant16(const float* x, __m512 inv, __mmask16 m) {
   return quant16v(_mm512_mul_ps(_mm512_maskz_loadu_ps(m, x), inv));
 }
 
+// Lane r: max |x| over row r's n values (rows r < `rows` ≤ 16, ldx apart; 0 in the lanes
+// past `rows`), NaN ignored as ref::quantize_rows_s8 ignores it (max_ps returns its second
+// operand when the first is NaN, and the running maximum starts at 0, so no lane is NaN).
+// The 16 row vectors are then folded into one by halves (256, 128, 64, 32 bits): max is
+// exact and the lanes hold no NaN, so the order of the folds cannot change a result.
+inline __m512 row_abs_max16(const float* x, int64_t rows, int64_t n, int64_t ldx) {
+  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
+  __m512 v[16];
+#pragma GCC unroll 16
+  for (int r = 0; r < 16; ++r) {
+    v[r] = _mm512_setzero_ps();
+    if (r >= rows) continue;
+    const float* xr = x + r * ldx;
+    for (int64_t i = 0; i < n; i += 16)
+      v[r] = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(mask16(n - i), xr + i), abs_mask), v[r]);
+  }
+  __m512 h[8];  // h[i]: rows 2i, 2i + 1 in lanes 0–7, 8–15
+  for (int i = 0; i < 8; ++i)
+    h[i] = _mm512_max_ps(_mm512_shuffle_f32x4(v[2 * i], v[2 * i + 1], 0x44),
+                         _mm512_shuffle_f32x4(v[2 * i], v[2 * i + 1], 0xee));
+  __m512 q[4];  // q[i]: rows 4i .. 4i + 3, one per 128-bit block
+  for (int i = 0; i < 4; ++i)
+    q[i] = _mm512_max_ps(_mm512_shuffle_f32x4(h[2 * i], h[2 * i + 1], 0x88),
+                         _mm512_shuffle_f32x4(h[2 * i], h[2 * i + 1], 0xdd));
+  __m512 e[2];  // e[i], block b: row 8i + b in lanes 0–1, row 8i + 4 + b in lanes 2–3
+  for (int i = 0; i < 2; ++i) {
+    const __m512d a = _mm512_castps_pd(q[2 * i]), b = _mm512_castps_pd(q[2 * i + 1]);
+    e[i] = _mm512_max_ps(_mm512_castpd_ps(_mm512_unpacklo_pd(a, b)), _mm512_castpd_ps(_mm512_unpackhi_pd(a, b)));
+  }
+  // Block b: rows b, 4 + b, 8 + b, 12 + b, i.e. lane 4b + j holds row 4j + b.
+  const __m512 f = _mm512_max_ps(_mm512_shuffle_ps(e[0], e[1], _MM_SHUFFLE(2, 0, 2, 0)),
+                                 _mm512_shuffle_ps(e[0], e[1], _MM_SHUFFLE(3, 1, 3, 1)));
+  const __m512i row_lane = _mm512_setr_epi32(0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15);
+  return _mm512_permutexvar_ps(row_lane, f);
+}
+
 // Rows of x as the u8 operand of vpdpbusd, [mb][K4] (q + 128, q = quantize_s8(x·inv_scale)); the
 // K4 − K padding bytes are 128 (q = 0). The int8 Linear and the fused int8 attention share it.
 inline void pack_rows_s8(const float* x, int64_t mb, int64_t K, int64_t K4, int64_t ldx, float inv_scale,

@@ -258,20 +258,25 @@ TileFn tile_fn(int mr, int nv) {
 }  // namespace
 
 // Per-row symmetric int8 (ref::quantize_rows_s8, bit-exact): max|x| with NaN ignored
-// (max_ps returns its second operand when the first is NaN), then quant16.
+// (max_ps returns its second operand when the first is NaN), then quant16. Sixteen rows at
+// a time find their maxima together (row_abs_max16: one fold of 16 vectors instead of a
+// horizontal reduction per row, which dominated rows as short as an attention head's 64).
 void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale) {
-  const __m512 abs_mask = _mm512_castsi512_ps(_mm512_set1_epi32(0x7fffffff));
-  for (int64_t r = 0; r < rows; ++r) {
-    const float* xr = x + r * ldx;
-    __m512 mx = _mm512_setzero_ps();
-    for (int64_t i = 0; i < n; i += 16)
-      mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(mask16(n - i), xr + i), abs_mask), mx);
-    const float m = _mm512_reduce_max_ps(mx);
-    scale[r] = m / 127.0f;
+  for (int64_t r0 = 0; r0 < rows; r0 += 16) {
+    const int64_t nr = rows - r0 < 16 ? rows - r0 : 16;
+    const __m512 mx = row_abs_max16(x + r0 * ldx, nr, n, ldx);
+    const __m512 s = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
+    _mm512_mask_storeu_ps(scale + r0, mask16(nr), s);
     if (!q) continue;
-    const __m512 inv = _mm512_set1_ps(m > 0.0f ? 1.0f / scale[r] : 0.0f);
-    for (int64_t i = 0; i < n; i += 16)
-      _mm_mask_storeu_epi8(q + r * ldq + i, mask16(n - i), quant16(xr + i, inv, mask16(n - i)));
+    alignas(64) float inv[16];  // 1 / scale, 0 for a row whose maximum is 0
+    _mm512_store_ps(inv, _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ),
+                                             _mm512_set1_ps(1.0f), s));
+    for (int64_t r = 0; r < nr; ++r) {
+      const float* xr = x + (r0 + r) * ldx;
+      int8_t* qr = q + (r0 + r) * ldq;
+      const __m512 vinv = _mm512_set1_ps(inv[r]);
+      for (int64_t i = 0; i < n; i += 16) _mm_mask_storeu_epi8(qr + i, mask16(n - i), quant16(xr + i, vinv, mask16(n - i)));
+    }
   }
 }
 
