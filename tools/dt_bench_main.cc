@@ -554,8 +554,8 @@ int main(int argc, char** argv) {
       for (int64_t i = 0; i < n; ++i) {
         const int64_t cell = r + i;
         if (!m->vis[cam * m->Nc + cell]) continue;
-        ref::ca_locations(m->ref_cam + (cam * m->Nc + cell) * m->Z * 2, m->Z, m->off + cell * m->HLP * 2, m->H, m->L,
-                          m->P, inv_wh, loc + nv * m->HLP * 2);  // as the tokenizer
+        kern::ca_locations(*m->ks, m->ref_cam + (cam * m->Nc + cell) * m->Z * 2, m->Z, m->off + cell * m->HLP * 2,
+                           m->H, m->L, m->P, inv_wh, loc + nv * m->HLP * 2);  // as the tokenizer
         std::memcpy(awc + nv * m->HLP, m->aw + cell * m->HLP, m->HLP * 4);
         idx[nv++] = static_cast<int32_t>(i);
       }

@@ -162,8 +162,8 @@ void Tokenizer::exec_cross_attn(const Node& n) {
       for (int64_t i = 0; i < m; ++i) {
         const int64_t cell = r + i;
         if (!vis_[cam * N + cell]) continue;
-        ref::ca_locations(ref_cam_ + (cam * N + cell) * Z * 2, Z, off + i * HLP * 2, H, L, P, inv_wh,
-                          loc + nv * HLP * 2);
+        kern::ca_locations(*ks_, ref_cam_ + (cam * N + cell) * Z * 2, Z, off + i * HLP * 2, H, L, P, inv_wh,
+                           loc + nv * HLP * 2);
         std::memcpy(awc + nv * HLP, aw + i * HLP, static_cast<size_t>(HLP) * sizeof(float));
         idx[nv++] = static_cast<int32_t>(i);
       }
@@ -171,9 +171,10 @@ void Tokenizer::exec_cross_attn(const Node& n) {
       ks_->msda_hm_f32(value + cam * keys * C, keys, lv, H, hd, loc, awc, nv, P, samp, false);
       for (int64_t v = 0; v < nv; ++v) ks_->add_f32(slots + idx[v] * C, samp + v * C, slots + idx[v] * C, C);
     }
-    for (int64_t i = 0; i < m; ++i) {
+    for (int64_t i = 0; i < m; ++i) {  // the mean over the cameras that see the cell (x / 1 is x: skipped)
       const uint32_t seen = cameras_seeing(r + i);
-      const float cnt = static_cast<float>(seen > 0 ? seen : 1);
+      if (seen <= 1) continue;
+      const float cnt = static_cast<float>(seen);
       for (int64_t ch = 0; ch < C; ++ch) slots[i * C + ch] /= cnt;
     }
     linear(e.ca_output, slots, m, C, out + r * C, C, Act::kNone, wk);

@@ -8,6 +8,7 @@
 #include "runtime/kernels/cpu_features.h"
 #include "runtime/kernels/quant_types.h"
 #include "runtime/kernels/ref/attention.h"
+#include "runtime/kernels/ref/msda.h"
 #if defined(__x86_64__)
 #include "runtime/kernels/x86/kernels_x86.h"
 #endif
@@ -305,6 +306,15 @@ void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, in
                  l.pack);
     ref::divide_by_weight_sum(l.o, m, hd, out + b0 * ldo, ldo);
   }
+}
+
+void ca_locations(const KernelSet& ks, const float* ref_pts, int64_t Z, const float* off, int64_t H, int64_t L,
+                  int64_t P, const float* inv_wh, float* loc) {
+#if defined(__x86_64__)
+  if (&ks == avx512_kernels()) return avx512::ca_locations_f32(ref_pts, Z, off, H, L, P, inv_wh, loc);
+#endif
+  (void)ks;
+  ref::ca_locations(ref_pts, Z, off, H, L, P, inv_wh, loc);
 }
 
 #if !defined(__x86_64__)

@@ -194,6 +194,11 @@ void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, in
                                          const float* sv, const int32_t* vsum, int64_t n, int64_t hd, float scale,
                                          bool prepare, void* scratch, float* out, int64_t ldo);
 
+// The cross-attention's sampling locations of one camera-cell pair (ref::ca_locations) on
+// ks: a vector kernel on x86-avx512 (bit-exact), the reference on every other set.
+void ca_locations(const KernelSet& ks, const float* ref_pts, int64_t Z, const float* off, int64_t H, int64_t L,
+                  int64_t P, const float* inv_wh, float* loc);
+
 // pack_weights_s8 of the sets whose int8 weights stay in the file's layout: copies the rows.
 void pack_weights_s8_rows(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed);
 

@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <vector>
 
 #include "host/seeded_init.h"
@@ -51,6 +53,45 @@ TEST(MsdaSimd, HeadMajorMatchesReferenceAndFastSets) {
     }
   }
   if (nfast == 0) GTEST_SKIP() << "head-major reference checked; no fast kernel set on this CPU to compare";
+}
+
+// kern::ca_locations on every set the CPU runs equals ref::ca_locations bit for bit: point
+// counts whose 2P floats fill a vector, leave a tail or less than one (P = 3, 12, 8, 5),
+// the largest the config allows (P = 64, Z = 16), and offsets with NaN, ±Inf, huge values
+// and −0 (the sum of a −0 product and a +0 anchor is +0 in both).
+TEST(MsdaSimd, CrossAttentionLocationsEqualTheReference) {
+  SplitMix64 r{10};
+  const kern::KernelSet* sets[kern::kMaxKernelSets];
+  const int nsets = kern::available_kernels(sets, kern::kMaxKernelSets);
+  struct Shape {
+    int64_t H, L, P, Z;
+  };
+  int cases = 0;
+  for (const Shape& sh : {Shape{8, 4, 8, 4}, Shape{3, 2, 3, 3}, Shape{2, 4, 12, 4}, Shape{1, 1, 5, 1},
+                          Shape{2, 3, 64, 16}, Shape{5, 4, 6, 2}}) {
+    const int64_t n = sh.H * sh.L * sh.P * 2;
+    std::vector<float> ref_pts(sh.Z * 2), off(n + 3), inv_wh(sh.L * 2);
+    for (float& x : ref_pts) x = r.uniform(-0.5f, 1.5f);
+    for (float& x : inv_wh) x = 1.0f / static_cast<float>(1 + r.next() % 97);
+    for (float& x : off) x = r.uniform(-40.0f, 40.0f);
+    off[1] = NAN, off[2] = INFINITY, off[n - 1] = -INFINITY, off[n / 2] = 3e38f, off[3] = -0.0f;
+    ref_pts[1] = 0.0f;
+    std::vector<float> want(n + 5, 7.0f);
+    ref::ca_locations(ref_pts.data(), sh.Z, off.data() + 1, sh.H, sh.L, sh.P, inv_wh.data(), want.data() + 1);
+    for (int s = 0; s < nsets; ++s) {
+      std::vector<float> got(n + 5, 7.0f);  // written one float in, fenced on both sides
+      kern::ca_locations(*sets[s], ref_pts.data(), sh.Z, off.data() + 1, sh.H, sh.L, sh.P, inv_wh.data(),
+                         got.data() + 1);
+      for (int64_t i = 0; i < n + 5; ++i) {
+        uint32_t a, b;
+        std::memcpy(&a, &want[i], 4);
+        std::memcpy(&b, &got[i], 4);
+        ASSERT_EQ(a, b) << sets[s]->name << " H" << sh.H << " L" << sh.L << " P" << sh.P << " Z" << sh.Z << " at " << i;
+      }
+      ++cases;
+    }
+  }
+  std::printf("[ ca_locations ] %d set × shape cases bit-exact\n", cases);
 }
 
 }  // namespace

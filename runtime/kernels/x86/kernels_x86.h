@@ -50,6 +50,10 @@ void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq,
 // ref::quantize_value_channels_s8 into Vᵀ [hd][nk] (attention_s8_avx512.cc; not a KernelSet
 // entry: runtime/graph/decoder_attention.cc picks it on this set).
 void quantize_value_channels_t_s8(const float* v, int64_t ldv, int64_t nk, int64_t hd, int8_t* vt, float* sv);
+// ref::ca_locations, the cross-attention's sampling locations (msda_avx512.cc; not a
+// KernelSet entry: kern::ca_locations in dispatch.h picks it on this set).
+void ca_locations_f32(const float* ref_pts, int64_t Z, const float* off, int64_t H, int64_t L, int64_t P,
+                      const float* inv_wh, float* loc);
 // The fused int8 attention head (attention_s8_avx512.cc; ref::attention_head_s8's semantics).
 void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk, const float* v,
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,

@@ -7,6 +7,7 @@
 
 #include <cmath>
 
+#include "runtime/kernels/ref/msda.h"
 #include "runtime/kernels/x86/kernels_x86.h"
 
 namespace dtrt {
@@ -167,6 +168,36 @@ void msda_hm_f32(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& l
       }
       for (int i = 0; i < nv; ++i) _mm512_mask_storeu_ps(o + 16 * i, mk[i], acc[i]);
     }
+}
+
+// ref::ca_locations, bit-exact: loc = ref + off·(1/W, 1/H) per (head, level, point, coordinate),
+// the product rounded before the sum (product(): no FMA, as the reference is built). The
+// 2P floats of a (head, level) run in vectors of 16 with the pattern of point p's anchor
+// (p mod Z) laid out once per call; the x and y scales alternate in the lanes (2P is even,
+// so every vector starts on an x). Past 128 floats per (head, level) the reference runs.
+void ca_locations_f32(const float* ref_pts, int64_t Z, const float* off, int64_t H, int64_t L, int64_t P,
+                      const float* inv_wh, float* loc) {
+  constexpr int64_t kMaxRow = 128;
+  const int64_t n = 2 * P;
+  if (n > kMaxRow || Z < 1) return ref::ca_locations(ref_pts, Z, off, H, L, P, inv_wh, loc);
+  alignas(64) float anchor[kMaxRow];  // [P][2]: the reference point each offset is added to
+  for (int64_t p = 0, z = 0; p < P; ++p) {
+    anchor[2 * p] = ref_pts[2 * z];
+    anchor[2 * p + 1] = ref_pts[2 * z + 1];
+    if (++z == Z) z = 0;
+  }
+  for (int64_t l = 0; l < L; ++l) {
+    const __m512 s = _mm512_mask_blend_ps(0xaaaa, _mm512_set1_ps(inv_wh[2 * l]), _mm512_set1_ps(inv_wh[2 * l + 1]));
+    for (int64_t h = 0; h < H; ++h) {
+      const float* o = off + (h * L + l) * n;
+      float* lc = loc + (h * L + l) * n;
+      for (int64_t j = 0; j < n; j += 16) {
+        const __mmask16 m = mask16(n - j);
+        const __m512 v = _mm512_add_ps(_mm512_maskz_load_ps(m, anchor + j), product(_mm512_maskz_loadu_ps(m, o + j), s));
+        _mm512_mask_storeu_ps(lc + j, m, v);
+      }
+    }
+  }
 }
 
 }  // namespace avx512
