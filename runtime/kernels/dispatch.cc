@@ -301,7 +301,7 @@ void attention_s8_prequantized_composite(const KernelSet& ks, const float* q, in
     const float sq = query_block_scale_s8(ks, qb, ldq, m, hd, l.qs);
     for (int64_t j = 0; j < n; ++j) l.deq_s[j] = sq * sk[j];
     ks.linear_s8(qb, m, hd, ldq, sq, kq, l.deq_s, ksum, nullptr, n, l.s, n, Act::kNone, nullptr, 0.0f, l.pack);
-    ks.exp_rows_f32(l.s, m, n, n, scale);
+    ks.exp_probs_rows_f32(l.s, m, n, n, scale);
     ks.linear_s8(l.s, m, n, n, 1.0f / 127.0f, vt, sv, vsum, nullptr, hd + 1, l.o, hd + 1, Act::kNone, nullptr, 0.0f,
                  l.pack);
     ref::divide_by_weight_sum(l.o, m, hd, out + b0 * ldo, ldo);

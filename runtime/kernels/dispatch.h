@@ -99,9 +99,16 @@ struct KernelSet {
   void (*msda_hm_f32)(const float* value_hm, int64_t n_keys, const ref::MsdaLevels& levels, int64_t heads,
                       int64_t hd, const float* loc, const float* aw, int64_t nq, int64_t P, float* out,
                       bool accumulate);
-  // Row exponentials before softmax's normalisation (ref::exp_rows_f32) and symmetric
-  // per-row int8 quantisation (ref::quantize_rows_s8): the int8 attention's row kernels.
+  // Row exponentials before softmax's normalisation (ref::exp_rows_f32; the vector sets'
+  // within 3e-7 relative).
   void (*exp_rows_f32)(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
+  // The same exponentials as the int8 attentions use them (attention_s8_composite, and the
+  // fused heads alike): only as exact as P = round(127·e) needs, within 1e-5 relative of
+  // ref::exp_rows_f32 and exactly 1 at the row's maximum. exp_rows_f32 itself on the sets
+  // without a shorter one; x86-avx512's is a degree-5 2^f polynomial (exp_poly.h, exp2_probs).
+  void (*exp_probs_rows_f32)(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
+  // Symmetric per-row int8 quantisation (ref::quantize_rows_s8): the int8 attentions' keys
+  // and query scales.
   void (*quantize_rows_s8)(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq,
                            float* scale);
   // One int8 attention head (ref::attention_head_s8; call it as kern::attention_s8 below):
@@ -173,7 +180,7 @@ void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float*
                   int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale, void* scratch, float* out,
                   int64_t ldo);
 // The composite the sets without a fused head use (their KernelSet::attention_s8): both
-// products through ks.linear_s8, the exponentials through ks.exp_rows_f32, over a [64][nk]
+// products through ks.linear_s8, the exponentials through ks.exp_probs_rows_f32, over a [64][nk]
 // fp32 score block.
 void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, const float* k, int64_t ldk,
                             const float* v, int64_t ldv, int64_t nq, int64_t nk, int64_t hd, float scale,
@@ -181,7 +188,7 @@ void attention_s8_composite(const KernelSet& ks, const float* q, int64_t ldq, co
 
 // One block loop of int8 attention over quantised operands (KernelSet::attention_s8_prequantized)
 // on ks, and the composite the sets without a fused head use: both products through
-// ks.linear_s8 with the operands as weights, the exponentials through ks.exp_rows_f32.
+// ks.linear_s8 with the operands as weights, the exponentials through ks.exp_probs_rows_f32.
 size_t attention_s8_prequantized_scratch_bytes(int64_t n, int64_t hd);
 inline void attention_s8_prequantized(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, const int8_t* kq,
                                       const float* sk, const int32_t* ksum, const int8_t* vt, const float* sv,

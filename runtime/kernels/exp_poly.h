@@ -18,5 +18,19 @@ constexpr float kP[6] = {1.9875691500e-4f, 1.3981999507e-3f, 8.3334519073e-3f,
 constexpr float kClamp = 88.0f;  // |x| beyond: exp over- or underflows float
 
 }  // namespace exp_poly
+
+// The int8 attentions' probabilities only need e = exp(d), d = s − max ≤ 0, as far as
+// P = round(127·e) can tell: a 2^f polynomial of degree 5 with 1 as its constant term
+// (so that e = 1 exactly at the row's maximum), fitted for the least maximum relative error
+// on |f| ≤ 1/2 (1.8e-7 evaluated in float, as close to std::exp as exp_ps). d·log2e = n + f.
+// Degree 4 (2.8e-6) was measured too: twice the int8 full mode's set-against-scalar noise
+// of the tiny model (QuantModel.FullModeInt8EveryKernelSetAgreesWithScalar), so not taken.
+namespace exp2_probs {
+
+constexpr float kLog2e = 1.44269504088896341f;
+constexpr float kP[5] = {1.32647e-3f, 9.67151e-3f, 5.550734e-2f, 2.4022242e-1f, 6.93147e-1f};  // f⁵ … f¹, then 1
+constexpr float kFloor = -126.0f;  // d·log2e below (or NaN): 2^-126·p, far below half a step
+
+}  // namespace exp2_probs
 }  // namespace kern
 }  // namespace dtrt

@@ -253,6 +253,43 @@ TEST(KernelBranches, ExpRowsOnLargeAndMaskedScores) {
       }
 }
 
+// The int8 attentions' exponentials (KernelSet::exp_probs_rows_f32) on the same extreme rows
+// and on negative, zero and ordinary scales: within 1e-5 relative of std::exp (2^-126 is the
+// floor: −∞ and NaN give at most that), exactly 1 at each row's maximum, never past n.
+TEST(KernelBranches, ExpProbsRowsWithinWhatAnInt8ProbabilityResolves) {
+  FAST_OR_SKIP(sets);
+  SplitMix64 r{45};
+  for (const kern::KernelSet* ks : sets)
+    for (int64_t n : {0, 1, 2, 15, 16, 17, 33, 100, 704})
+      for (float scale : {1.0f, 0.125f, 0.17f, -0.5f, 0.0f}) {
+        const int64_t rows = 10, ld = n + 3;
+        auto x = extreme_rows(&r, rows, n, ld);
+        if (scale <= 0.0f)  // −∞·scale would be +∞ or NaN: these scales get finite rows
+          for (float& v : x)
+            if (std::isinf(v)) v = -7.0f;
+        std::vector<float> a = x, b = x;
+        ref::exp_rows_f32(a.data(), rows, n, ld, scale);
+        ks->exp_probs_rows_f32(b.data(), rows, n, ld, scale);
+        for (int64_t i = 0; i < rows; ++i) {
+          float mx = 0.0f;
+          for (int64_t j = 0; j < ld; ++j) {
+            const size_t k = static_cast<size_t>(i * ld + j);
+            if (j >= n) {
+              if (i + 1 < rows) {
+                ASSERT_EQ(b[k], x[k]) << ks->name << " wrote past n = " << n;
+              }
+              continue;
+            }
+            ASSERT_NEAR(b[k], a[k], 1e-5f * a[k] + 0x1p-126f) << ks->name << " n " << n << " scale " << scale;
+            mx = b[k] > mx ? b[k] : mx;
+          }
+          if (n > 0) {
+            ASSERT_EQ(mx, 1.0f) << ks->name << " row " << i << ": its maximum's e";
+          }
+        }
+      }
+}
+
 // A negative or zero scale (the kernels' contract allows any finite scale): the row maximum
 // is that of x·scale, over the row's own lanes. Finite scores only (−inf·scale would be +inf).
 TEST(KernelBranches, SoftmaxAndExpRowsWithANegativeOrZeroScale) {
@@ -416,6 +453,7 @@ TEST(KernelBranches, EmptyShapesWriteNothing) {
         ks->gemm_nn_f32(x.data(), M, K, K, w.data(), 5, N, y.data(), 5);
         ks->softmax_f32(y.data(), M, N, 5, 1.0f);
         ks->exp_rows_f32(y.data(), M, N, 5, 1.0f);
+        ks->exp_probs_rows_f32(y.data(), M, N, 5, 1.0f);
         for (float v : y) ASSERT_EQ(v, 3.0f) << ks->name << " M " << M << " N " << N;
       }
 }

@@ -79,6 +79,7 @@ constexpr KernelSet arm_set(const char* name, uint32_t needs, decltype(KernelSet
       .rope_rotate_half_f32 = ref::rope_rotate_half_f32,
       .msda_hm_f32 = neon::msda_hm_f32,
       .exp_rows_f32 = neon::exp_rows_f32,
+      .exp_probs_rows_f32 = neon::exp_rows_f32,
       .quantize_rows_s8 = neon::quantize_rows_s8,
       .attention_s8 = attention_s8_composite,
       .attention_s8_prequantized = attention_s8_prequantized_composite,

@@ -149,6 +149,18 @@ inline __m512 exp_ps(__m512 x) {
   return _mm512_scalef_ps(p, n);
 }
 
+// exp(d) for d ≤ 0 as the int8 attentions' probabilities need it (exp_poly.h, exp2_probs):
+// 11 operations against exp_ps's 15, and e(0) = 1 exactly. NaN and −∞ give 2^-126.
+inline __m512 exp_probability_ps(__m512 d) {
+  namespace e = exp2_probs;
+  const __m512 t = _mm512_max_ps(_mm512_mul_ps(d, _mm512_set1_ps(e::kLog2e)), _mm512_set1_ps(e::kFloor));
+  const __m512 n = _mm512_roundscale_ps(t, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  const __m512 f = _mm512_sub_ps(t, n);
+  __m512 p = _mm512_set1_ps(e::kP[0]);
+  for (int i = 1; i < 5; ++i) p = _mm512_fmadd_ps(p, f, _mm512_set1_ps(e::kP[i]));
+  return _mm512_scalef_ps(_mm512_fmadd_ps(p, f, _mm512_set1_ps(1.0f)), n);
+}
+
 }  // namespace
 }  // namespace avx512
 }  // namespace kern

@@ -29,6 +29,7 @@ const KernelSet kAvx2 = {
     .rope_rotate_half_f32 = ref::rope_rotate_half_f32,
     .msda_hm_f32 = ref::msda_hm_f32,
     .exp_rows_f32 = ref::exp_rows_f32,
+    .exp_probs_rows_f32 = ref::exp_rows_f32,
     .quantize_rows_s8 = ref::quantize_rows_s8,
     .attention_s8 = attention_s8_composite,
     .attention_s8_prequantized = attention_s8_prequantized_composite,

@@ -26,6 +26,7 @@ const KernelSet kAvx512 = {
     .rope_rotate_half_f32 = avx512::rope_rotate_half_f32,
     .msda_hm_f32 = avx512::msda_hm_f32,
     .exp_rows_f32 = avx512::exp_rows_f32,
+    .exp_probs_rows_f32 = avx512::exp_probs_rows_f32,
     .quantize_rows_s8 = avx512::quantize_rows_s8,
     .attention_s8 = avx512::attention_s8,
     .attention_s8_prequantized = avx512::attention_s8_prequantized,

@@ -32,6 +32,7 @@ namespace kern {
 namespace avx512 {
 DTRT_X86_KERNELS
 void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
+void exp_probs_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale);
 void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8_t* q, int64_t ldq, float* scale);
 // The int8 Linear over weights packed ahead into its VNNI column layout (gemm_s8_avx512.cc).
 void pack_weights_s8(const int8_t* w, int64_t K, int64_t N, int64_t n0, int64_t n1, int8_t* packed);

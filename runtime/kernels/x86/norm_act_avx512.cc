@@ -94,9 +94,12 @@ void softmax_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
   }
 }
 
-// exp(x·scale − max): the product rounded first, as the reference, so the row maximum gives
-// exp(0) = 1 exactly (the int8 attention quantises these to 127).
-void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
+namespace {
+
+// exp(x·scale − max) by Exp: the product rounded first, as the reference, so the row maximum
+// gives exp(0) = 1 exactly (the int8 attention quantises these to 127).
+template <__m512 (*Exp)(__m512)>
+void exp_rows(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
   const __m512 sc = _mm512_set1_ps(scale);
   for (int64_t r = 0; r < rows; ++r) {
     float* xr = x + r * ld;
@@ -112,9 +115,19 @@ void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
       // product(): without the barrier GCC contracted x·scale − max into one vfmsub (one
       // rounding less than the reference), so the row maximum did not give exp(0) = 1 exactly
       // and a rare probability of the int8 attentions differed from the fused heads'.
-      _mm512_mask_storeu_ps(xr + i, k, exp_ps(_mm512_sub_ps(product(_mm512_maskz_loadu_ps(k, xr + i), sc), vm)));
+      _mm512_mask_storeu_ps(xr + i, k, Exp(_mm512_sub_ps(product(_mm512_maskz_loadu_ps(k, xr + i), sc), vm)));
     }
   }
+}
+
+}  // namespace
+
+void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) { exp_rows<exp_ps>(x, rows, n, ld, scale); }
+
+// The int8 attentions' (KernelSet::exp_probs_rows_f32): the fused heads of
+// attention_s8_avx512.cc take the same exponential of the same differences.
+void exp_probs_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
+  exp_rows<exp_probability_ps>(x, rows, n, ld, scale);
 }
 
 void gelu_f32(float* x, int64_t n) {
