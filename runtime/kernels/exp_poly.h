@@ -29,7 +29,7 @@ namespace exp2_probs {
 
 constexpr float kLog2e = 1.44269504088896341f;
 constexpr float kP[5] = {1.32647e-3f, 9.67151e-3f, 5.550734e-2f, 2.4022242e-1f, 6.93147e-1f};  // f⁵ … f¹, then 1
-constexpr float kFloor = -126.0f;  // d·log2e below (or NaN): 2^-126·p, far below half a step
+constexpr float kFloor = -126.0f;  // d·log2e below it (or NaN): 2^-126, far below half a step
 
 }  // namespace exp2_probs
 }  // namespace kern

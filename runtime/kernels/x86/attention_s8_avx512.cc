@@ -363,14 +363,15 @@ void quantize_block(const KernelSet& ks, const float* q, int64_t ldq, int64_t m,
 // A tile row's exponentials exp(s − max) quantised as e·127 (the exponential of
 // KernelSet::exp_probs_rows_f32, exp_probability_ps, and the u8 pack's rounding), 0 past nk;
 // returns Σ pq. quantize_s8's NaN test and clamps are left out because they cannot fire:
-// exp_probability_ps maps NaN to 2^-126·p (its max_ps(t, −126) returns the second operand
+// exp_probability_ps maps NaN to 2^-126 (its max_ps(t, −126) returns the second operand
 // for NaN) and s − max ≤ 0 gives e ≤ 1, so e·127 is a number in [0, 127].
 int32_t probabilities_row(const float* s, int64_t nk, int64_t nk4, float mx, uint8_t* pq) {
   const __m512 vm = _mm512_set1_ps(mx), e_inv = _mm512_set1_ps(1.0f / (1.0f / 127.0f));
   __m512i sum = _mm512_setzero_si512();
   int64_t j = 0;
   for (; j + 16 <= nk; j += 16) {  // whole vectors: no masks
-    const __m512i p = _mm512_cvtps_epi32(_mm512_mul_ps(exp_probability_ps(_mm512_sub_ps(_mm512_load_ps(s + j), vm)), e_inv));
+    const __m512 e = exp_probability_ps(_mm512_sub_ps(_mm512_load_ps(s + j), vm));
+    const __m512i p = _mm512_cvtps_epi32(_mm512_mul_ps(e, e_inv));
     sum = _mm512_add_epi32(sum, p);
     _mm_storeu_si128(reinterpret_cast<__m128i*>(pq + j), _mm512_cvtepi32_epi8(p));
   }

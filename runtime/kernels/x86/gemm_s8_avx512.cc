@@ -275,7 +275,8 @@ void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8
       const float* xr = x + (r0 + r) * ldx;
       int8_t* qr = q + (r0 + r) * ldq;
       const __m512 vinv = _mm512_set1_ps(inv[r]);
-      for (int64_t i = 0; i < n; i += 16) _mm_mask_storeu_epi8(qr + i, mask16(n - i), quant16(xr + i, vinv, mask16(n - i)));
+      for (int64_t i = 0; i < n; i += 16)
+        _mm_mask_storeu_epi8(qr + i, mask16(n - i), quant16(xr + i, vinv, mask16(n - i)));
     }
   }
 }

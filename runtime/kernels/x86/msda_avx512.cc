@@ -193,8 +193,8 @@ void ca_locations_f32(const float* ref_pts, int64_t Z, const float* off, int64_t
       float* lc = loc + (h * L + l) * n;
       for (int64_t j = 0; j < n; j += 16) {
         const __mmask16 m = mask16(n - j);
-        const __m512 v = _mm512_add_ps(_mm512_maskz_load_ps(m, anchor + j), product(_mm512_maskz_loadu_ps(m, o + j), s));
-        _mm512_mask_storeu_ps(lc + j, m, v);
+        const __m512 d = product(_mm512_maskz_loadu_ps(m, o + j), s);
+        _mm512_mask_storeu_ps(lc + j, m, _mm512_add_ps(_mm512_maskz_load_ps(m, anchor + j), d));
       }
     }
   }

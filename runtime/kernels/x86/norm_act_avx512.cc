@@ -122,7 +122,9 @@ void exp_rows(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
 
 }  // namespace
 
-void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) { exp_rows<exp_ps>(x, rows, n, ld, scale); }
+void exp_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float scale) {
+  exp_rows<exp_ps>(x, rows, n, ld, scale);
+}
 
 // The int8 attentions' (KernelSet::exp_probs_rows_f32): the fused heads of
 // attention_s8_avx512.cc take the same exponential of the same differences.
