@@ -198,11 +198,12 @@ void scatter_key_row(int64_t j, const FusedS8Layout& l) {
 // Channels c0 .. c0 + 63 of one key row quantised (4 × 16 bytes; 0 past hd and in the
 // lanes a zero mask leaves out).
 inline __m512i key_chunk_s8(const float* row, int64_t left, __m512 inv, bool live) {
-  __m512i v = _mm512_setzero_si512();
-#pragma GCC unroll 4
-  for (int t = 0; t < 4; ++t)
-    v = _mm512_inserti32x4(v, quant16(row + 16 * t, inv, live ? mask16(left - 16 * t) : 0), t);
-  return v;
+  // The lane index of an insert must be a constant expression (clang checks it before unrolling).
+  auto part = [&](int t) { return quant16(row + 16 * t, inv, live ? mask16(left - 16 * t) : 0); };
+  __m512i v = _mm512_castsi128_si512(part(0));
+  v = _mm512_inserti32x4(v, part(1), 1);
+  v = _mm512_inserti32x4(v, part(2), 2);
+  return _mm512_inserti32x4(v, part(3), 3);
 }
 
 // Keys per row (ref::quantize_rows_s8: scale max|k| / 127), a panel of 16 at a time: their
