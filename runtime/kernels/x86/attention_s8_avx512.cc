@@ -217,11 +217,10 @@ void pack_keys(const float* k, int64_t ldk, int64_t nk, int64_t hd, const FusedS
     const int64_t live = nk - j0 < 16 ? nk - j0 : 16;
     const float* rows = k + j0 * ldk;
     const __m512 mx = row_abs_max16(rows, live, hd, ldk);
-    const __m512 sc = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
-    _mm512_store_ps(l.sk + j0, sc);
+    const S8Scales sc = s8_scales(mx);
+    _mm512_store_ps(l.sk + j0, sc.scale);
     alignas(64) float inv[16];
-    _mm512_store_ps(inv, _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ),
-                                             _mm512_set1_ps(1.0f), sc));
+    _mm512_store_ps(inv, sc.inv);
     int8_t* panel = l.kp + (j0 / 16) * G * 64;
     for (int64_t c0 = 0; c0 < hd; c0 += 64) {
       __m512 r[16];
@@ -255,9 +254,9 @@ __m512 value_channel_inverses(const float* v, int64_t ldv, int64_t nk, int64_t d
   __m512 mx = _mm512_setzero_ps();
   for (int64_t j = 0; j < nk; ++j)
     mx = _mm512_max_ps(_mm512_and_ps(_mm512_maskz_loadu_ps(md, v + j * ldv + d0), abs_mask), mx);  // NaN ignored
-  const __m512 s = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
-  _mm512_mask_storeu_ps(sv + d0, md, s);
-  return _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ), _mm512_set1_ps(1.0f), s);
+  const S8Scales s = s8_scales(mx);
+  _mm512_mask_storeu_ps(sv + d0, md, s.scale);
+  return s.inv;
 }
 
 // Values per channel (ref::quantize_value_channels_s8), 16 channels at a time, packed as

@@ -107,6 +107,18 @@ inline __m512 row_abs_max16(const float* x, int64_t rows, int64_t n, int64_t ldx
   return _mm512_permutexvar_ps(row_lane, f);
 }
 
+// The symmetric int8 scales of 16 maxima mx (rows or channels, NaN already ignored): s =
+// mx / 127, and 1 / s as the quantiser multiplies by it, 0 where mx is 0 (all zeros or NaN),
+// division by division as ref::quantize_rows_s8 and ref::quantize_value_channels_s8 round.
+// The int8 row quantiser and the fused head's key and value packs share it.
+struct S8Scales {
+  __m512 scale, inv;
+};
+inline S8Scales s8_scales(__m512 mx) {
+  const __m512 s = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
+  return {s, _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ), _mm512_set1_ps(1.0f), s)};
+}
+
 // Rows of x as the u8 operand of vpdpbusd, [mb][K4] (q + 128, q = quantize_s8(x·inv_scale)); the
 // K4 − K padding bytes are 128 (q = 0). The int8 Linear and the fused int8 attention share it.
 inline void pack_rows_s8(const float* x, int64_t mb, int64_t K, int64_t K4, int64_t ldx, float inv_scale,

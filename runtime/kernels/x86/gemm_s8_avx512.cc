@@ -265,12 +265,11 @@ void quantize_rows_s8(const float* x, int64_t rows, int64_t n, int64_t ldx, int8
   for (int64_t r0 = 0; r0 < rows; r0 += 16) {
     const int64_t nr = rows - r0 < 16 ? rows - r0 : 16;
     const __m512 mx = row_abs_max16(x + r0 * ldx, nr, n, ldx);
-    const __m512 s = _mm512_div_ps(mx, _mm512_set1_ps(127.0f));
-    _mm512_mask_storeu_ps(scale + r0, mask16(nr), s);
+    const S8Scales s = s8_scales(mx);
+    _mm512_mask_storeu_ps(scale + r0, mask16(nr), s.scale);
     if (!q) continue;
     alignas(64) float inv[16];  // 1 / scale, 0 for a row whose maximum is 0
-    _mm512_store_ps(inv, _mm512_maskz_div_ps(_mm512_cmp_ps_mask(mx, _mm512_setzero_ps(), _CMP_GT_OQ),
-                                             _mm512_set1_ps(1.0f), s));
+    _mm512_store_ps(inv, s.inv);
     for (int64_t r = 0; r < nr; ++r) {
       const float* xr = x + (r0 + r) * ldx;
       int8_t* qr = q + (r0 + r) * ldq;
