@@ -508,8 +508,7 @@ void Decoder::exec_view_head(const Node& n) {
     float* ab = f(n.out[1]) + 2 * cam;
     run_depth_adaptor(ctx, c, w_.depth_adaptor, v, z, ab, adaptor);
     run_view_decoder(ctx, c, vw, plan, z, ch, scratch, out);
-    heads::softplus_f32(out, HW);
-    for (int64_t i = 0; i < HW; ++i) out[i] = ab[0] * out[i] + ab[1];
+    heads::softplus_affine(*ctx.ks, out, HW, ab[0], ab[1]);
   });
 }
 

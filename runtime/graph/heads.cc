@@ -37,6 +37,16 @@ void depthwise_conv3x3_rows(const kern::KernelSet& ks, const MapRows& in, const 
   depthwise_conv3x3_rows_f32(in, w, bias, y0, y1, out);
 }
 
+void depthwise_conv3x3_gelu_rows(const kern::KernelSet& ks, const MapRows& in, const float* w, const float* bias,
+                                 int64_t y0, int64_t y1, float* out) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels())
+    return kern::avx512::depthwise3x3_gelu_rows_f32(in.data, in.row0, in.H, in.W, in.C, w, bias, y0, y1, out);
+#endif
+  depthwise_conv3x3_rows(ks, in, w, bias, y0, y1, out);
+  ks.gelu_f32(out, (y1 - y0) * in.W * in.C);
+}
+
 // Per output pixel the nine taps' source pixels (null outside the map) are found once, then
 // the row is written in its own order, ci·9 + ky·3 + kx, front to back: sequential stores
 // instead of nine passes with a stride of 9 floats.
@@ -275,6 +285,15 @@ void resample_occupancy_rows(const kern::KernelSet& ks, const MapRows& vol, int6
 
 void softplus_f32(float* x, int64_t n) {
   for (int64_t i = 0; i < n; ++i) x[i] = x[i] > 20.0f ? x[i] : std::log1p(std::exp(x[i]));
+}
+
+void softplus_affine(const kern::KernelSet& ks, float* x, int64_t n, float a, float b) {
+#if defined(__x86_64__)
+  if (&ks == kern::avx512_kernels()) return kern::avx512::softplus_affine_f32(x, n, a, b);
+#endif
+  (void)ks;
+  softplus_f32(x, n);
+  for (int64_t i = 0; i < n; ++i) x[i] = a * x[i] + b;
 }
 
 }  // namespace heads

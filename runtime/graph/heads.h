@@ -15,6 +15,7 @@
 //                               trilinear sampling of the [Hu][Wu][S][K] logit volume at the
 //                               output voxel centres, in metres (docs/model.md §7, "Resample")
 //   softplus_f32                PyTorch's F.softplus (β = 1, threshold 20), in place
+//   softplus_affine             a·softplus(x) + b, in place (the depth head's output)
 #pragma once
 #include <cstdint>
 
@@ -43,6 +44,11 @@ void depthwise_conv3x3_rows_f32(const MapRows& in, const float* w, const float* 
 // bit-identical to the reference), every other set runs the reference.
 void depthwise_conv3x3_rows(const kern::KernelSet& ks, const MapRows& in, const float* w, const float* bias,
                             int64_t y0, int64_t y1, float* out);
+
+// The deblocking's DW3×3 then GELU: depthwise_conv3x3_rows and ks.gelu_f32 over its output,
+// bit for bit (x86-avx512 does both in one pass over the band).
+void depthwise_conv3x3_gelu_rows(const kern::KernelSet& ks, const MapRows& in, const float* w, const float* bias,
+                                 int64_t y0, int64_t y1, float* out);
 
 // col[i][ci·9 + ky·3 + kx] for output pixels p0 … p0 + n − 1 of a map Wo wide (pixel
 // p = oy·Wo + ox): in(oy·stride − 1 + ky, ox·stride − 1 + kx), 0 outside the map.
@@ -111,6 +117,11 @@ void resample_occupancy_rows(const kern::KernelSet& ks, const MapRows& vol, int6
                              int64_t Y, int64_t Z, int64_t iy0, int64_t iy1, float* occ);
 
 void softplus_f32(float* x, int64_t n);
+// x = a·softplus(x) + b in place, the depth head's last step: softplus_f32, then a product
+// and an add per value. x86-avx512 computes softplus with a vector exp and log1p
+// (heads_avx512.cc): within 3e-7 of softplus relative (2.3e-7 measured; std::log1p ∘ std::exp
+// in float is within an ulp), values below 1e-37 not resolved.
+void softplus_affine(const kern::KernelSet& ks, float* x, int64_t n, float a, float b);
 
 }  // namespace heads
 }  // namespace dtrt

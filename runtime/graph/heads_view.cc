@@ -67,8 +67,7 @@ void conv3x3(const HeadCtx& ctx, const LinearW& l, const float* in, int64_t h, i
 void deblock_rows(const HeadCtx& ctx, const DeblockW& d, float* data, const MapRows& m, int64_t y0, int64_t y1,
                   float* t, float* chunk) {
   const int64_t C = m.C, n = (y1 - y0) * m.W;
-  heads::depthwise_conv3x3_rows(*ctx.ks, m, d.dw.w, d.dw.b, y0, y1, t);
-  ctx.ks->gelu_f32(t, n * C);
+  heads::depthwise_conv3x3_gelu_rows(*ctx.ks, m, d.dw.w, d.dw.b, y0, y1, t);
   float* x = data + (y0 - m.row0) * m.W * C;
   for (int64_t p = 0; p < n; p += kHeadRows) {
     const int64_t k = std::min(kHeadRows, n - p);

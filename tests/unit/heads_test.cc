@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cfloat>
 #include <cmath>
 #include <cstring>
 #include <map>
@@ -79,36 +80,115 @@ void expect_every_set_bit_identical(const std::vector<float>& want, size_t misal
   }
 }
 
+struct DepthwiseCase {
+  int64_t H, W, C, y0, y1, row0;
+  bool bias;
+};
+const DepthwiseCase kDepthwiseCases[] = {
+    {5, 7, 1, 0, 5, 0, true},   {4, 3, 15, 0, 4, 0, true},  {6, 5, 16, 1, 5, 0, true},   {3, 9, 17, 0, 3, 0, false},
+    {7, 4, 63, 2, 6, 1, true},  {2, 6, 64, 0, 2, 0, true},  {5, 5, 65, 0, 5, 0, true},   {1, 11, 130, 0, 1, 0, true},
+    {9, 1, 33, 0, 9, 0, true},  {8, 6, 128, 3, 7, 2, true}, {4, 4, 20, 2, 2, 0, true},   {1, 1, 48, 0, 1, 0, false},
+    // rows wide enough for runs of whole inner pixels, with every remainder
+    {4, 37, 16, 0, 4, 0, true}, {3, 23, 32, 1, 3, 0, true}, {2, 10, 16, 0, 2, 0, true},  {5, 11, 48, 2, 5, 1, false},
+    {3, 12, 8, 0, 3, 0, true},  {2, 2, 16, 0, 2, 0, true}};
+
+// Each case's map (the band holds rows [row0, H)) at `misalign` floats, with a NaN and an
+// Inf in it, and its weights and bias.
+struct DepthwiseInput {
+  std::vector<float> map, w, b;
+  MapRows in;
+  size_t n_out;
+  std::string what;
+  DepthwiseInput(const DepthwiseCase& k, int64_t misalign, uint64_t seed) {
+    const int64_t band_rows = k.H - k.row0;
+    map = random_floats(misalign + band_rows * k.W * k.C, seed);
+    if (k.C > 2 && map.size() > 10) map[misalign + 1] = NAN, map[misalign + 2] = INFINITY;
+    w = random_floats(k.C * 9, seed + 1), b = random_floats(k.C, seed + 2);
+    in = MapRows{map.data() + misalign, k.row0, band_rows, k.H, k.W, k.C};
+    n_out = static_cast<size_t>((k.y1 - k.y0) * k.W * k.C);
+    what = "H " + std::to_string(k.H) + " W " + std::to_string(k.W) + " C " + std::to_string(k.C) + " rows " +
+           std::to_string(k.y0) + "-" + std::to_string(k.y1) + " misalign " + std::to_string(misalign);
+  }
+  const float* bias(const DepthwiseCase& k) const { return k.bias ? b.data() : nullptr; }
+};
+
 TEST(Heads, DepthwiseConvEveryKernelSetIsBitIdenticalToTheReference) {
-  struct Case {
-    int64_t H, W, C, y0, y1, row0;
-    bool bias;
-  };
-  const Case cases[] = {{5, 7, 1, 0, 5, 0, true},     {4, 3, 15, 0, 4, 0, true},   {6, 5, 16, 1, 5, 0, true},
-                        {3, 9, 17, 0, 3, 0, false},   {7, 4, 63, 2, 6, 1, true},   {2, 6, 64, 0, 2, 0, true},
-                        {5, 5, 65, 0, 5, 0, true},    {1, 11, 130, 0, 1, 0, true}, {9, 1, 33, 0, 9, 0, true},
-                        {8, 6, 128, 3, 7, 2, true},   {4, 4, 20, 2, 2, 0, true},   {1, 1, 48, 0, 1, 0, false},
-                        // rows wide enough for runs of whole inner pixels, with every remainder
-                        {4, 37, 16, 0, 4, 0, true},   {3, 23, 32, 1, 3, 0, true},  {2, 10, 16, 0, 2, 0, true},
-                        {5, 11, 48, 2, 5, 1, false},  {3, 12, 8, 0, 3, 0, true},   {2, 2, 16, 0, 2, 0, true}};
   uint64_t seed = 40;
-  for (const Case& k : cases) {
-    const int64_t band_rows = k.H - k.row0;  // the band holds rows [row0, H)
+  for (const DepthwiseCase& k : kDepthwiseCases)
     for (int64_t misalign : {0, 3}) {
-      std::vector<float> map = random_floats(misalign + band_rows * k.W * k.C, ++seed);
-      if (k.C > 2 && map.size() > 10) map[misalign + 1] = NAN, map[misalign + 2] = INFINITY;
-      const std::vector<float> w = random_floats(k.C * 9, ++seed), b = random_floats(k.C, ++seed);
-      const MapRows in{map.data() + misalign, k.row0, band_rows, k.H, k.W, k.C};
-      const size_t n_out = static_cast<size_t>((k.y1 - k.y0) * k.W * k.C);
-      std::vector<float> want(n_out + misalign + 1, NAN);
-      heads::depthwise_conv3x3_rows_f32(in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1, want.data() + misalign);
-      const std::string what = "H " + std::to_string(k.H) + " W " + std::to_string(k.W) + " C " + std::to_string(k.C) +
-                               " rows " + std::to_string(k.y0) + "-" + std::to_string(k.y1) + " misalign " +
-                               std::to_string(misalign);
-      expect_every_set_bit_identical(want, misalign, n_out, what, [&](const kern::KernelSet& ks, float* out) {
-        heads::depthwise_conv3x3_rows(ks, in, w.data(), k.bias ? b.data() : nullptr, k.y0, k.y1, out);
+      const DepthwiseInput d(k, misalign, seed += 3);
+      std::vector<float> want(d.n_out + misalign + 1, NAN);
+      heads::depthwise_conv3x3_rows_f32(d.in, d.w.data(), d.bias(k), k.y0, k.y1, want.data() + misalign);
+      expect_every_set_bit_identical(want, misalign, d.n_out, d.what, [&](const kern::KernelSet& ks, float* out) {
+        heads::depthwise_conv3x3_rows(ks, d.in, d.w.data(), d.bias(k), k.y0, k.y1, out);
       });
     }
+}
+
+// The deblocking's fused DW3×3 + GELU is, on every set, that set's conv and then its
+// gelu_f32 over the output, bit for bit (x86-avx512 applies GELU before the store); the
+// same cases, so the NaN and Inf inputs go through GELU too.
+TEST(Heads, DepthwiseConvWithGeluIsTheConvThenGeluOnEverySet) {
+  const kern::KernelSet* sets[8];
+  const int n_sets = kern::available_kernels(sets, 8);
+  uint64_t seed = 140;
+  for (const DepthwiseCase& k : kDepthwiseCases)
+    for (int64_t misalign : {0, 3}) {
+      const DepthwiseInput d(k, misalign, seed += 3);
+      for (int s = 0; s < n_sets; ++s) {
+        std::vector<float> want(d.n_out + misalign + 1, NAN), got(d.n_out + misalign + 1, NAN);
+        heads::depthwise_conv3x3_rows(*sets[s], d.in, d.w.data(), d.bias(k), k.y0, k.y1, want.data() + misalign);
+        sets[s]->gelu_f32(want.data() + misalign, static_cast<int64_t>(d.n_out));
+        heads::depthwise_conv3x3_gelu_rows(*sets[s], d.in, d.w.data(), d.bias(k), k.y0, k.y1, got.data() + misalign);
+        EXPECT_EQ(0, std::memcmp(got.data() + misalign, want.data() + misalign, d.n_out * sizeof(float)))
+            << sets[s]->name << " " << d.what;
+        EXPECT_TRUE(std::isnan(got[misalign + d.n_out])) << sets[s]->name << ": wrote past the output, " << d.what;
+      }
+    }
+}
+
+// The depth head's a·softplus(x) + b on every set against softplus in double (PyTorch's:
+// x past the threshold 20 as it is, else log1p(exp(x))): within 3e-7 of |a·softplus(x)|
+// plus an ulp of the sum (and 1e-37: exp(x) below float's normal range is not resolved);
+// NaN stays NaN, ±Inf give Inf and b, a product past float's range Inf. Values across the threshold, where exp underflows,
+// around 0, and every tail length at odd offsets; nothing written past n.
+TEST(Heads, SoftplusAffineIsPyTorchsSoftplusOnEverySet) {
+  std::vector<float> x = {0.0f,   -0.0f,  1e-8f,   -1e-8f, 0.5f,  -0.5f, 1.0f,     -1.0f,     19.999f,   20.0f,
+                          20.001f, 25.0f, 88.0f,   100.0f, -20.0f, -30.0f, -80.0f, -87.0f,    -88.5f,    -100.0f,
+                          -104.0f, 3e38f, -3e38f,  1e-40f, 5.0f,   -5.0f, 10.0f,    -10.0f,    INFINITY,  -INFINITY};
+  SplitMix64 rng{77};
+  for (int i = 0; i < 300; ++i) x.push_back(rng.uniform(-40.0f, 40.0f));
+  const float ab[][2] = {{1.0f, 0.0f}, {0.37f, 1.25f}, {2.5f, -3.0f}};
+  const kern::KernelSet* sets[8];
+  const int n_sets = kern::available_kernels(sets, 8);
+  for (const auto& p : ab)
+    for (size_t n : {x.size(), size_t{0}, size_t{1}, size_t{15}, size_t{17}, size_t{31}})
+      for (size_t misalign : {size_t{0}, size_t{5}})
+        for (int s = 0; s < n_sets; ++s) {
+          std::vector<float> y(misalign + n + 1, NAN);
+          std::copy(x.begin(), x.begin() + static_cast<std::ptrdiff_t>(n), y.begin() + misalign);
+          y[misalign + n] = 42.0f;
+          heads::softplus_affine(*sets[s], y.data() + misalign, static_cast<int64_t>(n), p[0], p[1]);
+          for (size_t i = 0; i < n; ++i) {
+            const double v = x[i], sp = v > 20.0 ? v : std::log1p(std::exp(v));
+            const double want = p[0] * sp + p[1], got = y[misalign + i];
+            const std::string what = std::string(sets[s]->name) + " x " + std::to_string(v) + " a " +
+                                     std::to_string(p[0]) + " b " + std::to_string(p[1]);
+            if (std::isnan(v)) {
+              EXPECT_TRUE(std::isnan(got)) << what;
+            } else if (std::fabs(want) > FLT_MAX) {  // float's product overflows (a·3e38)
+              EXPECT_EQ(std::copysign(double{INFINITY}, want), got) << what;
+            } else {
+              EXPECT_LE(std::fabs(got - want), 3e-7 * std::fabs(p[0] * sp) + 1.2e-7 * std::fabs(want) + 1e-37) << what;
+            }
+          }
+          EXPECT_EQ(42.0f, y[misalign + n]) << sets[s]->name << ": wrote past n = " << n;
+        }
+  // NaN in, NaN out, on every set.
+  for (int s = 0; s < n_sets; ++s) {
+    float v[3] = {NAN, 1.0f, NAN};
+    heads::softplus_affine(*sets[s], v, 3, 2.0f, 1.0f);
+    EXPECT_TRUE(std::isnan(v[0]) && std::isnan(v[2])) << sets[s]->name;
   }
 }
 

@@ -161,6 +161,31 @@ inline __m512 exp_ps(__m512 x) {
   return _mm512_scalef_ps(p, n);
 }
 
+// erf(x), Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7), odd extension.
+inline __m512 erf_ps(__m512 x) {
+  const __m512 ax = _mm512_abs_ps(x);
+  const __m512 t =
+      _mm512_div_ps(_mm512_set1_ps(1.0f), _mm512_fmadd_ps(_mm512_set1_ps(0.3275911f), ax, _mm512_set1_ps(1.0f)));
+  __m512 p = _mm512_set1_ps(1.061405429f);
+  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-1.453152027f));
+  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(1.421413741f));
+  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-0.284496736f));
+  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(0.254829592f));
+  p = _mm512_mul_ps(p, t);
+  const __m512 e = exp_ps(_mm512_sub_ps(_mm512_setzero_ps(), _mm512_mul_ps(ax, ax)));
+  const __m512 y = _mm512_fnmadd_ps(p, e, _mm512_set1_ps(1.0f));
+  // copy the sign of x
+  return _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(y),
+                                             _mm512_and_si512(_mm512_castps_si512(x), _mm512_set1_epi32(INT32_MIN))));
+}
+
+// Exact GELU, 0.5·v·(1 + erf(v/√2)): gelu_f32 (norm_act_avx512.cc) and the heads' depthwise
+// conv with its GELU (heads_avx512.cc) share it, so the fused conv gives gelu_f32's bits.
+inline __m512 gelu_ps(__m512 v) {
+  const __m512 e = erf_ps(_mm512_mul_ps(v, _mm512_set1_ps(0.70710678118654752f)));
+  return _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), v), _mm512_add_ps(e, _mm512_set1_ps(1.0f)));
+}
+
 // exp(d) for d ≤ 0 as the int8 attentions' probabilities need it (exp_poly.h, exp2_probs):
 // 11 operations against exp_ps's 15, and e(0) = 1 exactly. NaN and −∞ give 2^-126.
 inline __m512 exp_probability_ps(__m512 d) {

@@ -5,7 +5,9 @@
 //                          four pixels of a row at a time (independent sums), with
 //                          the same operations in the same order as the reference (bias,
 //                          then per tap in (dy, dx) order a multiply and a separate add,
-//                          skipped where the tap is outside the map), so it is exact.
+//                          skipped where the tap is outside the map), so it is exact;
+//                          depthwise3x3_gelu_rows_f32 also applies GELU before the store
+//                          (gelu_ps: gelu_f32's bits).
 //   im2col3x3_f32          the 3×3 convs' Linear input, 16 channels at a time (below); it
 //                          moves values, so it is exact too.
 //   bilinear_blend_row_f32 the bilinear resize's blend of four source pixels: the
@@ -80,6 +82,15 @@ __m512 checked_pixel(const Slab& s, const TapRows& r, int64_t W, int64_t C, int6
 // Four named accumulators, not an array: GCC kept an array's in memory, and each add then
 // waited on the store before it.
 constexpr int64_t kPixels = 4;
+
+// The value a pixel's sums leave as: the conv's output, or GELU of it (gelu_ps, the bits
+// gelu_f32 would give it in a pass of its own over the output).
+template <bool kGelu>
+inline __m512 finish(__m512 acc) {
+  return kGelu ? gelu_ps(acc) : acc;
+}
+
+template <bool kGelu>
 void inner_pixels(const Slab& s, const TapRows& r, int64_t C, int64_t x, float* o) {
   __m512 a0 = s.b, a1 = s.b, a2 = s.b, a3 = s.b;
   for (int i = 0; i < r.n; ++i) {
@@ -93,18 +104,30 @@ void inner_pixels(const Slab& s, const TapRows& r, int64_t C, int64_t x, float* 
       a3 = _mm512_add_ps(a3, product(wv, _mm512_maskz_loadu_ps(s.m, src + 3 * C)));
     }
   }
-  _mm512_mask_storeu_ps(o, s.m, a0);
-  _mm512_mask_storeu_ps(o + C, s.m, a1);
-  _mm512_mask_storeu_ps(o + 2 * C, s.m, a2);
-  _mm512_mask_storeu_ps(o + 3 * C, s.m, a3);
+  _mm512_mask_storeu_ps(o, s.m, finish<kGelu>(a0));
+  _mm512_mask_storeu_ps(o + C, s.m, finish<kGelu>(a1));
+  _mm512_mask_storeu_ps(o + 2 * C, s.m, finish<kGelu>(a2));
+  _mm512_mask_storeu_ps(o + 3 * C, s.m, finish<kGelu>(a3));
 }
 
 // Output row y of one slab; o: the row's output at the slab's first channel.
+template <bool kGelu>
 void slab_row(const Slab& s, const TapRows& r, int64_t W, int64_t C, float* o) {
-  _mm512_mask_storeu_ps(o, s.m, checked_pixel(s, r, W, C, 0));
+  _mm512_mask_storeu_ps(o, s.m, finish<kGelu>(checked_pixel(s, r, W, C, 0)));
   int64_t x = 1;
-  for (; x + kPixels <= W - 1; x += kPixels) inner_pixels(s, r, C, x, o + x * C);
-  for (; x < W; ++x) _mm512_mask_storeu_ps(o + x * C, s.m, checked_pixel(s, r, W, C, x));
+  for (; x + kPixels <= W - 1; x += kPixels) inner_pixels<kGelu>(s, r, C, x, o + x * C);
+  for (; x < W; ++x) _mm512_mask_storeu_ps(o + x * C, s.m, finish<kGelu>(checked_pixel(s, r, W, C, x)));
+}
+
+template <bool kGelu>
+void depthwise_rows(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
+                    const float* bias, int64_t y0, int64_t y1, float* out) {
+  if (y1 <= y0 || W <= 0 || C <= 0) return;
+  for (int64_t c0 = 0; c0 < C; c0 += 16) {
+    const Slab s = load_slab(w, bias, c0, C - c0 < 16 ? C - c0 : 16);
+    for (int64_t y = y0; y < y1; ++y)
+      slab_row<kGelu>(s, tap_rows(in, row0, H, W, C, y, c0), W, C, out + (y - y0) * W * C + c0);
+  }
 }
 }  // namespace
 
@@ -112,12 +135,14 @@ void slab_row(const Slab& s, const TapRows& r, int64_t W, int64_t C, float* o) {
 // order a product and a separate add (product() keeps GCC from contracting them).
 void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
                            const float* bias, int64_t y0, int64_t y1, float* out) {
-  if (y1 <= y0 || W <= 0 || C <= 0) return;
-  for (int64_t c0 = 0; c0 < C; c0 += 16) {
-    const Slab s = load_slab(w, bias, c0, C - c0 < 16 ? C - c0 : 16);
-    for (int64_t y = y0; y < y1; ++y)
-      slab_row(s, tap_rows(in, row0, H, W, C, y, c0), W, C, out + (y - y0) * W * C + c0);
-  }
+  depthwise_rows<false>(in, row0, H, W, C, w, bias, y0, y1, out);
+}
+
+// The same, each output through GELU before it is stored: the deblocking's depthwise conv
+// and GELU in one pass over the band instead of two.
+void depthwise3x3_gelu_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
+                                const float* bias, int64_t y0, int64_t y1, float* out) {
+  depthwise_rows<true>(in, row0, H, W, C, w, bias, y0, y1, out);
 }
 
 namespace {
@@ -346,6 +371,39 @@ bool conv3x3_s8_rows(const float* in, int64_t row0, int64_t H, int64_t W, int64_
     }
   }
   return true;
+}
+
+namespace {
+// log1p(u) for u in [0, 1] (here u = exp(−|x|)): 2·atanh(s) with s = u / (2 + u) ≤ 1/3, by
+// atanh(s)/s = Σ z^k / (2k + 1), z = s² ≤ 1/9, to k = 6 (the next term is below 1.4e-8
+// relative). No cancellation: 1 + u is never formed.
+inline __m512 log1p_unit_ps(__m512 u) {
+  const __m512 s = _mm512_div_ps(u, _mm512_add_ps(u, _mm512_set1_ps(2.0f)));
+  const __m512 z = _mm512_mul_ps(s, s);
+  __m512 p = _mm512_set1_ps(1.0f / 13.0f);
+  p = _mm512_fmadd_ps(p, z, _mm512_set1_ps(1.0f / 11.0f));
+  p = _mm512_fmadd_ps(p, z, _mm512_set1_ps(1.0f / 9.0f));
+  p = _mm512_fmadd_ps(p, z, _mm512_set1_ps(1.0f / 7.0f));
+  p = _mm512_fmadd_ps(p, z, _mm512_set1_ps(1.0f / 5.0f));
+  p = _mm512_fmadd_ps(p, z, _mm512_set1_ps(1.0f / 3.0f));
+  p = _mm512_fmadd_ps(p, z, _mm512_set1_ps(1.0f));
+  return _mm512_mul_ps(_mm512_add_ps(s, s), p);
+}
+}  // namespace
+
+// softplus(x) = max(x, 0) + log1p(exp(−|x|)), which is log1p(exp(x)) for every x without
+// overflow; x > 20 (PyTorch's threshold) and NaN pass through as x. Then a·sp + b as the
+// reference rounds it (a product, then an add).
+void softplus_affine_f32(float* x, int64_t n, float a, float b) {
+  const __m512 va = _mm512_set1_ps(a), vb = _mm512_set1_ps(b), zero = _mm512_setzero_ps();
+  for (int64_t i = 0; i < n; i += 16) {
+    const __mmask16 k = mask16(n - i);
+    const __m512 v = _mm512_maskz_loadu_ps(k, x + i);
+    const __m512 u = exp_ps(_mm512_sub_ps(zero, _mm512_abs_ps(v)));
+    __m512 sp = _mm512_add_ps(_mm512_max_ps(v, zero), log1p_unit_ps(u));
+    sp = _mm512_mask_mov_ps(sp, _mm512_cmp_ps_mask(v, _mm512_set1_ps(20.0f), _CMP_NLE_UQ), v);
+    _mm512_mask_storeu_ps(x + i, k, _mm512_add_ps(product(va, sp), vb));
+  }
 }
 
 }  // namespace avx512

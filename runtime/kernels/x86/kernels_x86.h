@@ -63,6 +63,12 @@ void attention_s8(const KernelSet& ks, const float* q, int64_t ldq, const float*
 // fast one, runtime/graph/heads.cc picks it). Rows [row0, …) of an [H][W][C] map at `in`.
 void depthwise3x3_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
                            const float* bias, int64_t y0, int64_t y1, float* out);
+// The same with GELU (gelu_f32's) applied to each output: the deblocking's DW3×3 → GELU.
+void depthwise3x3_gelu_rows_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, const float* w,
+                                const float* bias, int64_t y0, int64_t y1, float* out);
+// x = a·softplus(x) + b in place (heads::softplus_affine's fast path; PyTorch's softplus, β 1,
+// threshold 20, to within the tolerance of heads_test.cc): the depth head's last step.
+void softplus_affine_f32(float* x, int64_t n, float a, float b);
 // The heads' 3×3 im2col (heads::im2col3x3_f32's definition; the same [H][W][C] band layout).
 void im2col3x3_f32(const float* in, int64_t row0, int64_t H, int64_t W, int64_t C, int stride, int64_t Wo,
                    int64_t p0, int64_t n, bool relu_first, float* col);

@@ -13,28 +13,6 @@ namespace kern {
 namespace avx512 {
 
 namespace {
-
-
-// erf(x), Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7), odd extension.
-inline __m512 erf_ps(__m512 x) {
-  const __m512 ax = _mm512_abs_ps(x);
-  const __m512 t = _mm512_div_ps(_mm512_set1_ps(1.0f), _mm512_fmadd_ps(_mm512_set1_ps(0.3275911f), ax, _mm512_set1_ps(1.0f)));
-  __m512 p = _mm512_set1_ps(1.061405429f);
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-1.453152027f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(1.421413741f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-0.284496736f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(0.254829592f));
-  p = _mm512_mul_ps(p, t);
-  const __m512 e = exp_ps(_mm512_sub_ps(_mm512_setzero_ps(), _mm512_mul_ps(ax, ax)));
-  const __m512 y = _mm512_fnmadd_ps(p, e, _mm512_set1_ps(1.0f));
-  // copy the sign of x
-  return _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(y),
-                                             _mm512_and_si512(_mm512_castps_si512(x), _mm512_set1_epi32(INT32_MIN))));
-}
-
-}  // namespace
-
-namespace {
 // Rows of n ∈ {2, 4, 8} end to end (ld = n), 16 / n of them per vector: each row's maximum
 // and sum by butterflies inside its lanes. The sum adds in _mm512_reduce_add_ps's order
 // (halves, pairs, neighbours), so every row gets the bits the loop in softmax_f32 gives it.
@@ -135,9 +113,7 @@ void exp_probs_rows_f32(float* x, int64_t rows, int64_t n, int64_t ld, float sca
 void gelu_f32(float* x, int64_t n) {
   for (int64_t i = 0; i < n; i += 16) {
     const __mmask16 k = mask16(n - i);
-    const __m512 v = _mm512_maskz_loadu_ps(k, x + i);
-    const __m512 e = erf_ps(_mm512_mul_ps(v, _mm512_set1_ps(0.70710678118654752f)));
-    _mm512_mask_storeu_ps(x + i, k, _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), v), _mm512_add_ps(e, _mm512_set1_ps(1.0f))));
+    _mm512_mask_storeu_ps(x + i, k, gelu_ps(_mm512_maskz_loadu_ps(k, x + i)));
   }
 }
 
