@@ -16,6 +16,7 @@
 
 #include <cstdint>
 
+#include "runtime/kernels/erf_rational.h"
 #include "runtime/kernels/exp_poly.h"
 
 #if !defined(__AVX512F__) || !defined(__AVX512BW__) || !defined(__AVX512VL__) || !defined(__AVX512VNNI__) || \
@@ -161,22 +162,20 @@ inline __m512 exp_ps(__m512 x) {
   return _mm512_scalef_ps(p, n);
 }
 
-// erf(x), Abramowitz & Stegun 7.1.26 (|error| ≤ 1.5e-7), odd extension.
+// erf(x) = z·P(z²)/Q(z²), z = x clamped to ±kZMax, the result clamped to [−1, 1]
+// (runtime/kernels/erf_rational.h: within 3.2e-7 of erf). Odd by construction. NaN gives
+// NaN: min/max return their second operand when either is NaN, so x and r go second.
 inline __m512 erf_ps(__m512 x) {
-  const __m512 ax = _mm512_abs_ps(x);
-  const __m512 t =
-      _mm512_div_ps(_mm512_set1_ps(1.0f), _mm512_fmadd_ps(_mm512_set1_ps(0.3275911f), ax, _mm512_set1_ps(1.0f)));
-  __m512 p = _mm512_set1_ps(1.061405429f);
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-1.453152027f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(1.421413741f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(-0.284496736f));
-  p = _mm512_fmadd_ps(p, t, _mm512_set1_ps(0.254829592f));
-  p = _mm512_mul_ps(p, t);
-  const __m512 e = exp_ps(_mm512_sub_ps(_mm512_setzero_ps(), _mm512_mul_ps(ax, ax)));
-  const __m512 y = _mm512_fnmadd_ps(p, e, _mm512_set1_ps(1.0f));
-  // copy the sign of x
-  return _mm512_castsi512_ps(_mm512_or_si512(_mm512_castps_si512(y),
-                                             _mm512_and_si512(_mm512_castps_si512(x), _mm512_set1_epi32(INT32_MIN))));
+  namespace e = erf_rational;
+  const __m512 z = _mm512_max_ps(_mm512_set1_ps(-e::kZMax), _mm512_min_ps(_mm512_set1_ps(e::kZMax), x));
+  const __m512 u = _mm512_mul_ps(z, z);
+  __m512 p = _mm512_set1_ps(e::kP[5]), q = _mm512_set1_ps(e::kQ[5]);
+  for (int k = 4; k >= 0; --k) {
+    p = _mm512_fmadd_ps(p, u, _mm512_set1_ps(e::kP[k]));
+    q = _mm512_fmadd_ps(q, u, _mm512_set1_ps(e::kQ[k]));
+  }
+  const __m512 r = _mm512_div_ps(_mm512_mul_ps(z, p), q);
+  return _mm512_max_ps(_mm512_set1_ps(-1.0f), _mm512_min_ps(_mm512_set1_ps(1.0f), r));
 }
 
 // Exact GELU, 0.5·v·(1 + erf(v/√2)): gelu_f32 (norm_act_avx512.cc) and the heads' depthwise

@@ -1,4 +1,5 @@
-// AVX-512 row kernels: softmax and row exponentials (vector exp), exact-GELU (vector erf),
+// AVX-512 row kernels: softmax and row exponentials (vector exp), exact-GELU (vector erf:
+// a rational function, runtime/kernels/erf_rational.h),
 // LayerNorm, add, the LayerScale residual.
 // References: runtime/kernels/ref/norm_act.h. Float paths; tolerances in
 // tests/unit/gemm_simd_test.cc (exp: 2e-7 relative, erf: 3e-7 absolute, LayerNorm 1e-5).
