@@ -77,7 +77,10 @@ double node_macs(const Tokenizer& tok, int i, double visible_pairs) {
   const double tokens = cfg_vit_tokens(c);  // CLS, registers, patches
   if (k == "vit_block") return cams * tokens * d * (4 * d + 2 * c.vit_mlp) + cams * tokens * tokens * d * 2;
   if (k == "conv") {
-    if (idx < 3) return cams * lh[idx] * lw[idx] * d * C;
+    if (idx < 3) {  // lateral 0 runs at f_0's size, before the ×2 upsampling (Tokenizer::build_fpn)
+      const int l = idx == 0 ? 1 : idx;
+      return cams * lh[l] * lw[l] * d * C;
+    }
     const int l = idx - 3;
     return cams * lh[l] * lw[l] * 9 * C * C;
   }

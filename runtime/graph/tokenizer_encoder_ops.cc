@@ -153,13 +153,13 @@ void Tokenizer::exec_vit_tap(const Node& n) {
   });
 }
 
-// FPN input c0: the first tap upsampled ×2 (nearest, integer index rule).
+// FPN level 0's P0: L0 + P1 upsampled ×2 (nearest, integer index rule; build_fpn).
 void Tokenizer::exec_upsample2x(const Node& n) {
-  const ModelConfig& c = cfg_;
-  const int64_t hp = cfg_hp(c), wp = cfg_wp(c), d = c.vit_dim;
-  for (uint32_t cam = 0; cam < c.n_cams; ++cam)
-    ref::upsample_nearest_nhwc_f32(f(n.in[0]) + cam * hp * wp * d, hp, wp, d, 2 * hp, 2 * wp,
-                                   f(n.out) + cam * 4 * hp * wp * d, false);
+  const int in = n.in[0];
+  const int64_t h = mem_.dim(in, 1), w = mem_.dim(in, 2), C = mem_.dim(in, 3);
+  for (uint32_t cam = 0; cam < cfg_.n_cams; ++cam)
+    ref::upsample_nearest_nhwc_f32(f(in) + cam * h * w * C, h, w, C, 2 * h, 2 * w, f(n.out) + cam * 4 * h * w * C,
+                                   false);
 }
 
 // FPN input c2: the third tap max-pooled 2×2.

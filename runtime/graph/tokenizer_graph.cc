@@ -96,21 +96,26 @@ int Tokenizer::build_fpn(const int feats[3], int64_t* keys_out) {
   char name[40];
   uint32_t lh[4], lw[4];
   for (uint32_t l = 0; l < 4; ++l) fpn_level_shape(c, l, &lh[l], &lw[l]);
-  const int c0 = mem_.add("fpn.c0", cams, lh[0], lw[0], d);
-  add_node(Op::kUpsample2x, feats[0], -1, c0, 0, 0);
+  // P0 = L0 + up(P1) with L0 = Conv1x1(c0), c0 = up(f_0): a 1×1 conv commutes with the ×2
+  // nearest upsampling (each output pixel is the conv of one replicated input pixel, bit for
+  // bit), and P1 has f_0's size, so P0 = up(Conv1x1(f_0) + P1) — the lateral runs on a
+  // quarter of the pixels, and neither c0 (d channels at stride 8) nor L0 there is made.
   const int c2 = mem_.add("fpn.c2", cams, lh[2], lw[2], d);
   add_node(Op::kMaxPool, feats[2], -1, c2, 0, 0);
-  const int cin[3] = {c0, feats[1], c2};
+  const int cin[3] = {feats[0], feats[1], c2};
   int lat[3];
   for (int l = 0; l < 3; ++l) {
+    const int li = l == 0 ? 1 : l;  // lateral 0 at f_0's size (that of level 1)
     std::snprintf(name, sizeof name, "fpn.lateral%d", l);
-    lat[l] = mem_.add(name, cams, lh[l], lw[l], C);
+    lat[l] = mem_.add(name, cams, lh[li], lw[li], C);
     add_node(Op::kConv, cin[l], -1, lat[l], 0, l);  // conv 0..2: laterals
   }
   const int p1 = mem_.add("fpn.p1", cams, lh[1], lw[1], C);
   add_node(Op::kUpsampleAdd, lat[1], lat[2], p1, 0, 0);
+  const int p0_half = mem_.add("fpn.p0_half", cams, lh[1], lw[1], C);
+  add_node(Op::kUpsampleAdd, lat[0], p1, p0_half, 0, 0);  // same size: L0 + P1
   const int p0 = mem_.add("fpn.p0", cams, lh[0], lw[0], C);
-  add_node(Op::kUpsampleAdd, lat[0], p1, p0, 0, 0);
+  add_node(Op::kUpsample2x, p0_half, -1, p0, 0, 0);
   const int pin[3] = {p0, p1, lat[2]};
   int outs[4];
   for (int l = 0; l < 4; ++l) {
