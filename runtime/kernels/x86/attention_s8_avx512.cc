@@ -4,7 +4,8 @@
 // register tile of kMR query rows, the scores stay in L1 (kMR·nk floats) from Q·Kᵀ to the
 // quantised probabilities, and P·V reads those as the u8 operand directly (0…127, no
 // offset to correct). Keys and values are packed once per head (the composite repacks
-// both on every block of 64 queries); the row maximum is kept during Q·Kᵀ's epilogue.
+// both on every block of 64 queries); the row maxima are taken over the tile's score rows
+// between the two products (tile_row_max).
 //
 // Bit-exact with the composite over this set's own row kernels (the same vector exp, the
 // same order of every rounding), hence within the composite's tolerance of the reference
@@ -33,33 +34,25 @@ struct Tile {
   const FusedS8Layout* l;
   int64_t nk, hd;
   float scale;
-  __m512* row_max;  // [kMR] per-lane running maxima of the scaled scores
 };
 
 // Q·Kᵀ over key panels p0 .. p0 + NV: s = (float(Σ(qq + 128)·kq − 128·Σkq) · (sq·sk)) · scale into the
-// tile's score rows, and the running maxima (lanes past nk count as −∞).
+// tile's score rows. (Their maxima are taken afterwards, tile_row_max: kept here, inside the
+// vpdpbusd tiles, they cost 6 % of the head.)
 // Every field it needs is read into a local first: a vector store may alias anything (the
 // __m512 types are may_alias), so fields read through `t` were reloaded after every store.
 __attribute__((always_inline)) inline void store_scores(const __m512i* c, int mr, int nv, const Tile& t,
                                                         int64_t p0) {
   float* const s_rows = t.l->s;
   const float* const deq_s = t.l->deq;
-  const int64_t nk = t.nk, nk16 = t.l->nk16;
-  const __m512 sc = _mm512_set1_ps(t.scale), neg_inf = _mm512_set1_ps(-INFINITY);
-  __m512 row_max[kMR];
-  for (int r = 0; r < mr; ++r) row_max[r] = t.row_max[r];
+  const int64_t nk16 = t.l->nk16;
+  const __m512 sc = _mm512_set1_ps(t.scale);
   for (int v = 0; v < nv; ++v) {
     const int64_t n = 16 * (p0 + v);
-    const __mmask16 live = mask16(nk - n);
-    const bool whole = n + 16 <= nk;
     const __m512 deq = _mm512_load_ps(deq_s + n);
-    for (int r = 0; r < mr; ++r) {
-      const __m512 s = _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(c[r * nv + v]), deq), sc);
-      _mm512_store_ps(s_rows + r * nk16 + n, s);
-      row_max[r] = _mm512_max_ps(row_max[r], whole ? s : _mm512_mask_mov_ps(neg_inf, live, s));
-    }
+    for (int r = 0; r < mr; ++r)
+      _mm512_store_ps(s_rows + r * nk16 + n, _mm512_mul_ps(_mm512_mul_ps(_mm512_cvtepi32_ps(c[r * nv + v]), deq), sc));
   }
-  for (int r = 0; r < mr; ++r) t.row_max[r] = row_max[r];
 }
 // The register tile's loop is written out here and in values_tile (and in gemm_s8_avx512.cc's
 // tile_s8) rather than shared: through a helper that handed the sums back by pointer or to
@@ -386,11 +379,44 @@ int32_t probabilities_row(const float* s, int64_t nk, int64_t nk4, float mx, uin
 
 void query_tile(const Tile& t, const uint8_t* qu, int mr, float* out, int64_t ldo);
 
+// The maxima of the tile's MR score rows (lanes past nk count as −∞): per row one running
+// maximum over its vectors in key order, as the scores were written (so that NaN scores meet
+// max_ps's operands in the order they did when the maxima were kept in the score tiles); the
+// rows side by side, so their chains overlap.
+template <int MR>
+void tile_row_max(const FusedS8Layout& l, int64_t nk, float* mx) {
+  const __m512 neg_inf = _mm512_set1_ps(-INFINITY);
+  __m512 m[MR];
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r) m[r] = neg_inf;
+  for (int64_t j = 0; j < l.nk16; j += 16) {
+    const bool whole = j + 16 <= nk;
+    const __mmask16 live = mask16(nk - j);
+#pragma GCC unroll 6
+    for (int r = 0; r < MR; ++r) {
+      const __m512 s = _mm512_load_ps(l.s + r * l.nk16 + j);
+      m[r] = _mm512_max_ps(m[r], whole ? s : _mm512_mask_mov_ps(neg_inf, live, s));
+    }
+  }
+#pragma GCC unroll 6
+  for (int r = 0; r < MR; ++r) mx[r] = _mm512_reduce_max_ps(m[r]);
+}
+static_assert(kMR == 6, "row_max lists the tile's row counts");
+void row_max(const FusedS8Layout& l, int mr, int64_t nk, float* mx) {
+  switch (mr) {
+    case 1: return tile_row_max<1>(l, nk, mx);
+    case 2: return tile_row_max<2>(l, nk, mx);
+    case 3: return tile_row_max<3>(l, nk, mx);
+    case 4: return tile_row_max<4>(l, nk, mx);
+    case 5: return tile_row_max<5>(l, nk, mx);
+    default: return tile_row_max<6>(l, nk, mx);
+  }
+}
+
 // Every block of queries over the packed keys and values of l.
 void run_queries(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, int64_t nk, int64_t hd, float scale,
                  const FusedS8Layout& l, float* out, int64_t ldo) {
-  __m512 row_max[kMR];
-  const Tile t{&l, nk, hd, scale, row_max};
+  const Tile t{&l, nk, hd, scale};
   for (int64_t b0 = 0; b0 < nq; b0 += kBlock) {
     const int64_t m = nq - b0 < kBlock ? nq - b0 : kBlock;
     quantize_block(ks, q + b0 * ldq, ldq, m, hd, l);
@@ -403,15 +429,15 @@ void run_queries(const KernelSet& ks, const float* q, int64_t ldq, int64_t nq, i
 
 void query_tile(const Tile& t, const uint8_t* qu, int mr, float* out, int64_t ldo) {
   const FusedS8Layout& l = *t.l;
-  for (int r = 0; r < mr; ++r) t.row_max[r] = _mm512_set1_ps(-INFINITY);
   const int64_t key_panels = l.nk16 / 16;
   for (int64_t p0 = 0; p0 < key_panels; p0 += kNV) {
     const int nv = static_cast<int>(key_panels - p0 < kNV ? key_panels - p0 : kNV);
     scores_fn(mr, nv)(t, qu, p0);
   }
+  float mx[kMR];
+  row_max(l, mr, t.nk, mx);
   int32_t psum[kMR];
-  for (int r = 0; r < mr; ++r)
-    psum[r] = probabilities_row(l.s + r * l.nk16, t.nk, l.nk4, _mm512_reduce_max_ps(t.row_max[r]), l.pq + r * l.nk4);
+  for (int r = 0; r < mr; ++r) psum[r] = probabilities_row(l.s + r * l.nk16, t.nk, l.nk4, mx[r], l.pq + r * l.nk4);
   const int64_t value_panels = l.hd16 / 16;
   for (int64_t p0 = 0; p0 < value_panels; p0 += kNV) {
     const int nv = static_cast<int>(value_panels - p0 < kNV ? value_panels - p0 : kNV);
