@@ -204,11 +204,15 @@ void Tokenizer::exec_ffn(const Node& n) {
 }
 
 // Conv2d(C → c_tok, p×p, stride p): gather each patch in (c, dy, dx) order, one Linear over
-// a row of 32 tokens. Tasks: token rows.
+// a row of 32 tokens. Tasks: token rows. int8 weights are packed once per frame (they were
+// repacked for each of the 32 rows: 32 × 1.5 MB, ecu).
 void Tokenizer::exec_patchify(const Node& n) {
   const ModelConfig& c = cfg_;
   const int64_t C = c.c_bev, p = c.tok_patch, W = c.bev_w, K = C * p * p;
   const tok::PatchifyScratch s = tok::patchify_scratch(c, workers());
+  const LinearW* ls[1] = {&w_.patchify};
+  const int8_t* packed[1];
+  prepack(n, s.s, ls, &s.packed, 1, packed);
   const float* bev = f(n.in[0]);
   parallel(static_cast<int>(kTokGrid), [&](int i, int wk) {
     float* g = s.s.worker_part(f(n.scratch), wk, s.patches);  // [32][C·p·p]
@@ -217,7 +221,7 @@ void Tokenizer::exec_patchify(const Node& n) {
         for (int64_t dy = 0; dy < p; ++dy)
           for (int64_t dx = 0; dx < p; ++dx)
             g[j * K + (ch * p + dy) * p + dx] = bev[((p * i + dy) * W + p * j + dx) * C + ch];
-    linear(w_.patchify, g, kTokGrid, K, f(n.out) + i * kTokGrid * c.c_tok, c.c_tok, Act::kNone, wk);
+    linear(w_.patchify, g, kTokGrid, K, f(n.out) + i * kTokGrid * c.c_tok, c.c_tok, Act::kNone, wk, packed[0]);
   });
 }
 

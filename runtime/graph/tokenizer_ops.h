@@ -114,7 +114,8 @@ FfnScratch ffn_scratch(const ModelConfig& c, int64_t workers);
 // Patchify: per worker one gathered token row [32][C·p·p].
 struct PatchifyScratch {
   ScratchShape s;
-  int64_t patches;
+  int64_t packed;   // shared: the int8 weights packed once per frame (S8Prepack; unused otherwise)
+  int64_t patches;  // worker: [32][C·p·p]
 };
 PatchifyScratch patchify_scratch(const ModelConfig& c, int64_t workers);
 

@@ -123,7 +123,9 @@ FfnScratch ffn_scratch(const ModelConfig& c, int64_t workers) {
 PatchifyScratch patchify_scratch(const ModelConfig& c, int64_t workers) {
   PatchifyScratch r;
   Carver shared, slice;
-  r.patches = slice.take(static_cast<int64_t>(kTokGrid) * c.c_bev * c.tok_patch * c.tok_patch);
+  const int64_t K = static_cast<int64_t>(c.c_bev) * c.tok_patch * c.tok_patch;
+  r.packed = shared.take(packed_floats(K, c.c_tok));
+  r.patches = slice.take(static_cast<int64_t>(kTokGrid) * K);
   r.s = shape(shared, slice, workers);
   return r;
 }
