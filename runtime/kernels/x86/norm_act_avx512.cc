@@ -1,8 +1,7 @@
-// AVX-512 row kernels: softmax and row exponentials (vector exp), exact-GELU (vector erf:
-// a rational function, runtime/kernels/erf_rational.h),
-// LayerNorm, add, the LayerScale residual.
+// AVX-512 row kernels: softmax and row exponentials (vector exp), exact-GELU (vector erf, a
+// rational function: runtime/kernels/erf_rational.h), LayerNorm, add, the LayerScale residual.
 // References: runtime/kernels/ref/norm_act.h. Float paths; tolerances in
-// tests/unit/gemm_simd_test.cc (exp: 2e-7 relative, erf: 3e-7 absolute, LayerNorm 1e-5).
+// tests/unit/gemm_simd_test.cc (exp rows: 3e-7 relative, GELU: 4e-7·(1 + |x|), LayerNorm 2e-5).
 #include "runtime/kernels/x86/avx512_common.h"
 
 #include <cmath>
